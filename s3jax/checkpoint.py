@@ -1,0 +1,145 @@
+"""Orbax checkpoints of a whole run, for exact resume and for notebooks.
+
+Layout under ``runs/<name>/``::
+
+    config.json                 the resolved TrainConfig + every member's Hyper + labels
+    env.xml                     the MJCF the environment was built from (Ant tasks)
+    checkpoints/latest/<epoch>/ the last ``keep`` epochs' full TrainState (population)
+    checkpoints/best/<epoch>/   the best epoch by mean evaluation success
+
+A checkpoint holds the whole population ``TrainState``: parameters, optimiser
+states, target networks, MDN, adjacency matrix and embedding, RNG keys, counters and
+(unless ``save_buffers`` is off) the replay buffers; environments need no state since
+episodes align with epochs. Orbax writes into a temporary directory and renames it on
+commit, so a run killed during a save leaves the previous checkpoint loadable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from s3jax.config import Hyper, TrainConfig
+
+# Fields a resumed run may change without invalidating the saved state.
+RESUMABLE_FIELDS = ("total_env_steps", "eval_every", "num_eval_episodes")
+
+
+def config_record(config: TrainConfig, hypers: list[Hyper], labels: list[str]) -> dict:
+    return {
+        "config": dataclasses.asdict(config),
+        "hypers": [dataclasses.asdict(h) for h in hypers],
+        "labels": labels,
+    }
+
+
+def _jsonable(x: Any) -> Any:
+    return json.loads(json.dumps(x, default=list))
+
+
+def config_from_record(record: dict) -> tuple[TrainConfig, list[Hyper], list[str]]:
+    raw = dict(record["config"])
+    for name in ("hidden", "mdn_hidden"):
+        raw[name] = tuple(raw[name])
+    raw["env_overrides"] = tuple(tuple(kv) for kv in raw["env_overrides"])
+    return TrainConfig(**raw), [Hyper(**h) for h in record["hypers"]], list(record["labels"])
+
+
+def check_compatible(saved: dict, current: dict) -> None:
+    """Refuse to resume a run with a different structure or population."""
+    a, b = _jsonable(saved), _jsonable(current)
+    diffs = [
+        f"{k}: saved {a['config'].get(k)!r} vs now {b['config'].get(k)!r}"
+        for k in sorted(set(a["config"]) | set(b["config"]))
+        if k not in RESUMABLE_FIELDS and a["config"].get(k) != b["config"].get(k)
+    ]
+    if a["hypers"] != b["hypers"]:
+        diffs.append("population hyperparameters differ")
+    if a["labels"] != b["labels"]:
+        diffs.append(f"members: saved {a['labels']} vs now {b['labels']}")
+    if diffs:
+        raise ValueError(
+            "checkpoint was written by a different configuration; refusing to resume:\n  "
+            + "\n  ".join(diffs)
+        )
+
+
+class RunCheckpointer:
+    """Latest-K and best-by-success checkpoint managers for one run directory."""
+
+    def __init__(self, run_dir: Path, keep: int = 3, save_buffers: bool = True):
+        self.run_dir = Path(run_dir).absolute()
+        self.save_buffers = save_buffers
+        root = self.run_dir / "checkpoints"
+        self.latest = ocp.CheckpointManager(
+            root / "latest",
+            options=ocp.CheckpointManagerOptions(max_to_keep=keep, create=True,
+                                                 enable_async_checkpointing=False),
+        )
+        self.best = ocp.CheckpointManager(
+            root / "best",
+            options=ocp.CheckpointManagerOptions(
+                max_to_keep=1, create=True, best_fn=lambda m: m["success"], best_mode="max",
+                enable_async_checkpointing=False,
+            ),
+        )
+
+    def _payload(self, state):
+        if self.save_buffers:
+            return state
+        return state.replace(worker_buffer=None, manager_buffer=None)
+
+    def save(self, epoch: int, state, success: float | None = None) -> None:
+        payload = self._payload(state)
+        self.latest.save(epoch, args=ocp.args.StandardSave(payload))
+        if success is not None and np.isfinite(success):
+            self.best.save(epoch, args=ocp.args.StandardSave(payload),
+                           metrics={"success": float(success)})
+        self.latest.wait_until_finished()
+        self.best.wait_until_finished()
+
+    def latest_epoch(self) -> int | None:
+        return self.latest.latest_step()
+
+    def restore(self, template, epoch: int | None = None, best: bool = False):
+        """Restore into the structure of ``template`` (a population TrainState)."""
+        mngr = self.best if best else self.latest
+        epoch = epoch if epoch is not None else (
+            mngr.best_step() if best else mngr.latest_step()
+        )
+        if epoch is None:
+            raise FileNotFoundError(f"no checkpoint under {mngr.directory}")
+        payload = self._payload(template)
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, payload)
+        restored = mngr.restore(epoch, args=ocp.args.StandardRestore(abstract))
+        if not self.save_buffers:
+            restored = restored.replace(
+                worker_buffer=template.worker_buffer, manager_buffer=template.manager_buffer
+            )
+        return epoch, restored
+
+    def close(self) -> None:
+        self.latest.close()
+        self.best.close()
+
+
+def write_run_files(run_dir: Path, record: dict, env) -> None:
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(_jsonable(record), indent=2))
+    xml = getattr(env, "xml", None)
+    if xml:
+        (run_dir / "env.xml").write_text(xml)
+
+
+def read_record(run_dir: Path) -> dict:
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: not a run directory")
+    return json.loads(path.read_text())

@@ -1,0 +1,119 @@
+"""Command line: ``python -m s3jax.cli --env antpush --algo s3 [--config.FIELD V ...]``.
+
+Every :class:`~s3jax.config.TrainConfig` field is settable as ``--config.<field>``
+and every :class:`~s3jax.config.Hyper` field as ``--hyper.<field>`` (on top of the
+algorithm's preset). Bad values are rejected before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import sys
+from pathlib import Path
+
+import tyro
+
+from s3jax.config import ALGORITHMS, Hyper, TrainConfig, algorithm_hyper
+
+_TYPES = {float: float | None, bool: bool | None, str: str | None, int: int | None}
+HyperOverrides = dataclasses.make_dataclass(
+    "HyperOverrides",
+    [(f.name, _TYPES[type(f.default)], dataclasses.field(default=None))
+     for f in dataclasses.fields(Hyper)],
+    frozen=True,
+)
+HyperOverrides.__doc__ = "Overrides of the algorithm's Hyper preset (unset: the preset)."
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainArgs:
+    """Train one algorithm on one env, one or more seeds in one compiled program."""
+
+    env: str = "antpush"
+    algo: str = "s3"
+    steps: int | None = None
+    """total environment steps per member (default: config.total_env_steps)"""
+    seeds: tuple[int, ...] = (0,)
+    name: str | None = None
+    """run directory name under runs/ (default: <env>-<algo>-<timestamp>)"""
+    resume: Path | None = None
+    """continue the run in this directory from its last checkpoint"""
+    checkpoint_every: int = 1
+    keep_checkpoints: int = 3
+    save_buffers: bool = True
+    config: TrainConfig = TrainConfig()
+    hyper: HyperOverrides = HyperOverrides()  # type: ignore[valid-type]
+
+
+def build(args: TrainArgs) -> tuple[TrainConfig, list[Hyper], list[int], list[str], Path, bool]:
+    if args.algo not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {args.algo!r}; valid: {ALGORITHMS}")
+    config = dataclasses.replace(args.config, env=args.env, algo=args.algo)
+    if args.steps is not None:
+        config = dataclasses.replace(config, total_env_steps=args.steps)
+    overrides = {k: v for k, v in dataclasses.asdict(args.hyper).items() if v is not None}
+    hyper = algorithm_hyper(args.algo, **overrides)
+    seeds = list(args.seeds)
+    labels = [f"{args.algo}-s{s}" for s in seeds]
+    if args.resume is not None:
+        run_dir, resume = Path(args.resume), True
+    else:
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        run_dir, resume = Path("runs") / (args.name or f"{args.env}-{args.algo}-{stamp}"), False
+    return config, [hyper] * len(seeds), seeds, labels, run_dir, resume
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = tyro.cli(TrainArgs, args=argv)
+    try:
+        config, hypers, seeds, labels, run_dir, resume = build(args)
+        if resume:
+            from s3jax.checkpoint import config_from_record, read_record
+
+            saved_config, saved_hypers, saved_labels = config_from_record(read_record(run_dir))
+            # A resumed run continues the saved configuration; only its length may change.
+            config = dataclasses.replace(saved_config, total_env_steps=config.total_env_steps
+                                         if args.steps is not None else
+                                         saved_config.total_env_steps)
+            hypers, labels = saved_hypers, saved_labels
+            seeds = [int(label.rsplit("-s", 1)[1]) for label in labels]
+        import envs_mjx
+
+        config.validate(episode_length=envs_mjx.make(config.env, **dict(config.env_overrides))
+                        .episode_length)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    from s3jax.run import run_population
+
+    trainer_summary(config, len(seeds), run_dir)
+    result = run_population(
+        config, hypers, seeds, labels, run_dir=run_dir, resume=resume,
+        checkpoint_every=args.checkpoint_every, keep_checkpoints=args.keep_checkpoints,
+        save_buffers=args.save_buffers,
+    )
+    last = result.history[-1] if result.history else {}
+    if "eval/success_any" in last:
+        print(f"final eval success (any-step) per member: {last['eval/success_any']}")
+    print(f"run directory: {run_dir}")
+    return 0
+
+
+def trainer_summary(config: TrainConfig, members: int, run_dir: Path) -> None:
+    """Print the update-to-data ratios and sizes, so every log states them."""
+    c, n = config.manager_period, config.num_envs
+    print(
+        f"env={config.env} algo={config.algo} members={members} num_envs={n} c={c} "
+        f"steps={config.total_env_steps:,} time_limit={config.time_limit}\n"
+        f"UTD: worker {config.worker_updates_per_period()} grad steps per {c * n} transitions "
+        f"({config.worker_updates_per_period() / (c * n):.3f}/step, batch {config.batch_size}); "
+        f"manager {config.manager_updates_per_period()} per {n} manager transitions "
+        f"({config.manager_updates_per_period() / n:.3f}); MDN {config.mdn_updates_per_period()}"
+        f" per {n}\nrun dir: {run_dir}",
+        flush=True,
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,118 @@
+"""The compiled training loop: no recompiles, bad input rejected, the hierarchy learns."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs_mjx.point_maze import PointMaze
+from s3jax.config import TrainConfig, algorithm_hyper, stack_hypers
+from s3jax.run import run_population
+from s3jax.train import make_train
+
+TINY = TrainConfig(
+    env="pointmaze", algo="s3", total_env_steps=4 * 50 * 8, num_envs=8, manager_period=5,
+    hidden=(32, 32), batch_size=32, worker_buffer_size=4096, manager_buffer_size=1024,
+    learning_starts=100, mdn_hidden=(16,), mdn_components=2, cvar_samples=8,
+    adjacency_every=800, adjacency_train_steps=5, adjacency_batch=16,
+    worker_updates_per_step=0.05, manager_updates_per_step=0.25, mdn_updates_per_step=0.25,
+    num_eval_episodes=8,
+)
+
+
+class CountingEnv(PointMaze):
+    """PointMaze whose step counts how often it is *traced* (a Python side effect)."""
+
+    traces = 0
+
+    def step(self, state, action):
+        CountingEnv.traces += 1
+        return super().step(state, action)
+
+
+def test_epochs_after_the_first_do_not_retrace():
+    env = CountingEnv()
+    trainer = make_train(TINY, env=env)
+    hypers = stack_hypers([algorithm_hyper(a) for a in ("hiro", "hrac", "s3")])
+    keys = jnp.stack([jax.random.PRNGKey(i) for i in range(3)])
+    state = trainer.init_population(keys, hypers)
+    state, _ = trainer.epoch_population(state, hypers, 0)
+    traces_after_first = CountingEnv.traces
+    assert traces_after_first > 0
+    for epoch in range(1, 3):
+        state, metrics = trainer.epoch_population(state, hypers, epoch)
+    assert CountingEnv.traces == traces_after_first
+    assert trainer.epoch_population._cache_size() == 1
+    assert metrics["env_steps"].shape == (3,)
+    np.testing.assert_array_equal(metrics["env_steps"], 3 * 50 * 8)
+
+
+def test_three_algorithms_differ_only_by_coefficients():
+    """One compiled program: HIRO (no adjacency, no S3), HRAC, S3 give different updates."""
+    trainer = make_train(TINY, env=PointMaze())
+    hypers = stack_hypers([algorithm_hyper(a) for a in ("hiro", "hrac", "s3")])
+    keys = jnp.stack([jax.random.PRNGKey(0)] * 3)  # same seed: only coefficients differ
+    state = trainer.init_population(keys, hypers)
+    for epoch in range(2):
+        state, metrics = trainer.epoch_population(state, hypers, epoch)
+    shaping = np.asarray(metrics["s3/shaping"])
+    assert shaping[0] == 0 and shaping[1] == 0 and shaping[2] != 0
+    w = jax.tree.leaves(state.agent.manager.actor_params)[0]
+    assert not np.allclose(w[0], w[1]) and not np.allclose(w[1], w[2])
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"manager_period": 0}, "manager_period"),
+        ({"manager_period": 7}, "divide"),
+        ({"num_envs": -1}, "num_envs"),
+        ({"batch_size": 10_000}, "larger than"),
+        ({"algo": "ppo"}, "unknown algorithm"),
+        ({"time_limit": "sometimes"}, "time_limit"),
+    ],
+)
+def test_bad_config_is_rejected_before_compilation(change, message):
+    with pytest.raises(ValueError, match=message):
+        make_train(dataclasses.replace(TINY, **change), env=PointMaze())
+
+
+def test_bad_hyper_and_env_are_rejected():
+    with pytest.raises(ValueError, match="dispersion"):
+        algorithm_hyper("s3", dispersion="entropy")
+    with pytest.raises(ValueError, match="unknown hyperparameter"):
+        algorithm_hyper("s3", betta=1.0)
+    with pytest.raises(ValueError, match="antmaze"):
+        make_train(dataclasses.replace(TINY, env="antmaz"))
+
+
+def test_evaluation_protocols():
+    trainer = make_train(TINY, env=PointMaze())
+    hyper = stack_hypers([algorithm_hyper("s3")])
+    state = trainer.init_population(jnp.stack([jax.random.PRNGKey(0)]), hyper)
+    metrics, traj = trainer.evaluate_population(state, jnp.stack([jax.random.PRNGKey(1)]), hyper)
+    any_step, final = float(metrics["eval/success_any"][0]), float(metrics["eval/success_final"][0])
+    assert 0.0 <= final <= any_step <= 1.0
+    assert traj["positions"].shape == (1, TINY.num_eval_episodes, 50, 2)
+    assert traj["subgoal_targets"].shape == (1, TINY.num_eval_episodes, 10, 2)
+
+
+def test_hierarchy_learns_pointmaze(tmp_path):
+    """S3 on PointMaze reaches the goal far more often than an untrained policy."""
+    config = dataclasses.replace(
+        TINY, total_env_steps=40 * 50 * 16, num_envs=16, episodes_per_epoch=4, hidden=(64, 64),
+        batch_size=64, worker_updates_per_step=0.25, manager_updates_per_step=1.0,
+        learning_starts=500, adjacency_every=20_000, num_eval_episodes=32, eval_every=5,
+    )
+    hypers = [algorithm_hyper("s3")]
+    result = run_population(config, hypers, [0], ["s3-s0"], run_dir=tmp_path / "run",
+                            quiet=True, tensorboard=False)
+    first = result.history[0]
+    evals = [h["eval/success_any"][0] for h in result.history if "eval/success_any" in h]
+    assert max(evals[-2:]) >= 0.6, evals
+    assert (tmp_path / "run" / "metrics.csv").exists()
+    assert "worker/critic_loss" in first
