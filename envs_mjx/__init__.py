@@ -1,0 +1,43 @@
+"""The S3 tasks as Brax envs over MJX: `make(name, **overrides)`.
+
+REGISTRY maps a lowercase name to (factory, default-config function); a factory takes
+the (overridden) config. Overrides are fields of that config dataclass.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+from envs_mjx import ant_maze, layouts, point_maze, point_maze
+
+
+def _ant(name: str) -> Callable[[Any], ant_maze.AntMazeEnv]:
+    """Factory of the Ant env on SPEC layout `name`."""
+    return lambda config: ant_maze.AntMazeEnv(layouts.get_layout(name), config)
+
+
+REGISTRY: dict[str, tuple[Callable[[Any], Any], Callable[[], Any]]] = {
+    "antmaze": (_ant("antmaze"), ant_maze.default_config),
+    "antpush": (_ant("antpush"), ant_maze.default_config),
+    "antfall": (_ant("antfall"), ant_maze.default_config),
+    "pointmaze": (point_maze.PointMaze, point_maze.default_config),
+}
+
+
+def make(name: str, **overrides: Any) -> Any:
+    """The env `name` with its default config updated by `overrides`.
+
+    Raises ValueError naming the valid envs (unknown name) or the valid config fields
+    (unknown override).
+    """
+    if name not in REGISTRY:
+        raise ValueError(f"unknown env {name!r}; valid names: {sorted(REGISTRY)}")
+    factory, default_config = REGISTRY[name]
+    config = default_config()
+    valid = [f.name for f in dataclasses.fields(config)]
+    unknown = sorted(set(overrides) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown override(s) {unknown} for {name!r}; valid keys: {valid}")
+    return factory(dataclasses.replace(config, **overrides))

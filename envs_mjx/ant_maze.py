@@ -1,0 +1,127 @@
+"""AntMaze / AntPush / AntFall as a Brax `Env` written directly over `mjx.step`.
+
+Written over `mjx.Model`/`mjx.Data` rather than `PipelineEnv` so that the model comes
+straight from `mjcf.build_model` (no `brax.io.mjcf` round trip, whose `init_qpos` rules
+trip over block joints) and `pipeline_state` is the plain `mjx.Data`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from envs_mjx.layouts import Layout
+from envs_mjx.mjcf import PhysicsConfig, build_model
+
+N_FRAMES = 5  # physics steps per control step (SPEC 1)
+EPISODE_LENGTH = 500
+ACTION_LIMIT = 30.0
+SUCCESS_DISTANCE = 5.0
+ANT_NQ, ANT_NV = 15, 14  # the ant's qpos / qvel entries come first; blocks follow
+TIME_SCALE = 0.001  # observation time feature t * 0.001
+RESET_QPOS_NOISE = 0.1
+RESET_QVEL_NOISE = 0.1
+
+
+def default_config() -> PhysicsConfig:
+    """Physics settings used unless overridden (choices and their effects: README.md)."""
+    return PhysicsConfig()
+
+
+class AntMazeEnv(Env):
+    """HIRO ant in a SPEC maze; goal-conditioned, never terminates (done is always 0)."""
+
+    def __init__(self, layout: Layout, config: PhysicsConfig | None = None):
+        self.layout = layout
+        self.config = config or default_config()
+        self.mj_model: mujoco.MjModel = build_model(layout, self.config)
+        self.mjx_model = mjx.put_model(self.mj_model)
+        self.goal_dims = layout.goal_dims
+        self.eval_goal = jnp.asarray(layout.eval_goal, jnp.float32)
+        self.goal_low = jnp.asarray(layout.train_goal_low, jnp.float32)
+        self.goal_high = jnp.asarray(layout.train_goal_high, jnp.float32)
+        self.world_bounds = (
+            jnp.asarray(layout.world_low, jnp.float32),
+            jnp.asarray(layout.world_high, jnp.float32),
+        )
+        self.episode_length = EPISODE_LENGTH
+        self.action_limit = ACTION_LIMIT
+        self.n_frames = N_FRAMES
+        self.dt = N_FRAMES * float(self.mj_model.opt.timestep)
+        self._qpos0 = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+
+    @property
+    def observation_size(self) -> int:
+        return ANT_NQ + ANT_NV + 1
+
+    @property
+    def action_size(self) -> int:
+        return self.mj_model.nu
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    def reset(self, rng: jax.Array) -> State:
+        """Fresh noisy ant start (blocks exactly at start) and a freshly drawn goal."""
+        k_pos, k_vel, k_goal = jax.random.split(rng, 3)
+        noise = jax.random.uniform(k_pos, (ANT_NQ,), minval=-RESET_QPOS_NOISE, maxval=RESET_QPOS_NOISE)
+        qpos = self._qpos0.at[:ANT_NQ].add(noise)
+        quat = qpos[3:7]  # noisy quaternion, normalised as mj_step would on the first step
+        qpos = qpos.at[3:7].set(quat / jnp.linalg.norm(quat))
+        qvel = jnp.zeros(self.mj_model.nv).at[:ANT_NV].set(
+            RESET_QVEL_NOISE * jax.random.normal(k_vel, (ANT_NV,))
+        )
+        data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel)
+        data = mjx.forward(self.mjx_model, data)
+        goal = jax.random.uniform(
+            k_goal, (self.goal_dims,), minval=self.goal_low, maxval=self.goal_high
+        )
+        t = jnp.zeros((), jnp.int32)
+        obs = self._obs(data, t)
+        reward, metrics = self._task(obs, goal)
+        return State(
+            pipeline_state=data,
+            obs=obs,
+            reward=reward,
+            done=jnp.zeros(()),
+            metrics=metrics,
+            info={"goal": goal, "t": t},
+        )
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """N_FRAMES physics steps under the clipped torques; t += 1."""
+        ctrl = jnp.clip(action, -ACTION_LIMIT, ACTION_LIMIT)
+        data = state.pipeline_state.replace(ctrl=ctrl)
+        data = jax.lax.fori_loop(0, N_FRAMES, lambda _, d: mjx.step(self.mjx_model, d), data)
+        t = state.info["t"] + 1
+        obs = self._obs(data, t)
+        reward, metrics = self._task(obs, state.info["goal"])
+        return state.replace(
+            pipeline_state=data,
+            obs=obs,
+            reward=reward,
+            metrics=metrics,
+            info={**state.info, "t": t},
+        )
+
+    def with_goal(self, state: State, goal: jax.Array) -> State:
+        """`state` with its task goal replaced and reward/metrics recomputed for it."""
+        goal = jnp.asarray(goal, jnp.float32)
+        reward, metrics = self._task(state.obs, goal)
+        return state.replace(reward=reward, metrics=metrics, info={**state.info, "goal": goal})
+
+    def _obs(self, data: mjx.Data, t: jax.Array) -> jax.Array:
+        """30 numbers: ant qpos (15), ant qvel (14), t * 0.001; blocks are not observed."""
+        return jnp.concatenate(
+            [data.qpos[:ANT_NQ], data.qvel[:ANT_NV], (t * TIME_SCALE)[None]]
+        ).astype(jnp.float32)
+
+    def _task(self, obs: jax.Array, goal: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
+        """Reward -||obs[:goal_dims] - goal|| and metrics distance / success (< 5)."""
+        distance = jnp.linalg.norm(obs[: self.goal_dims] - goal)
+        metrics = {"distance": distance, "success": (distance < SUCCESS_DISTANCE).astype(jnp.float32)}
+        return -distance, metrics
