@@ -1,0 +1,129 @@
+"""Measure what each MJX-forced physics choice changes in the ant's motion (C MuJoCo).
+
+For each variant of `PhysicsConfig` the same batch of rollouts is run with C MuJoCo:
+the same noisy starts and the same random torque sequences (uniform in [-30, 30],
+held for a control step of 5 physics steps). Optionally a constant horizontal push on
+the torso drives the ants into walls (to exercise wall contacts). Reported against the
+reference variant:
+
+- per-rollout torso xy / z difference at given control steps (RMS over the batch),
+  next to a *chaos floor*: the reference against itself with 1e-6 added to the start,
+  since random-torque ant rollouts are chaotic and diverge whatever the integrator;
+- batch statistics that should not depend on chaos: mean torso height, mean xy
+  displacement at the end, fraction of time upside-down, max wall penetration.
+
+Usage: python experiments/envs_physics_check.py --env antmaze --steps 500 --batch 16
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from envs_mjx.layouts import get_layout
+from envs_mjx.mjcf import PhysicsConfig, build_model
+
+VARIANTS: dict[str, dict] = {
+    "rk4 (SPEC)": dict(integrator="rk4", iterations=100, ls_iterations=50),
+    "rk4 perturbed 1e-6 (chaos floor)": dict(integrator="rk4", iterations=100, ls_iterations=50),
+    "euler": dict(integrator="euler", iterations=100, ls_iterations=50),
+    "euler, eulerdamp off": dict(integrator="euler", iterations=100, ls_iterations=50, eulerdamp=False),
+    "implicitfast": dict(integrator="implicitfast", iterations=100, ls_iterations=50),
+    "euler, iterations 4 ls 8": dict(integrator="euler"),
+    "rk4, iterations 4 ls 8": dict(integrator="rk4"),
+    "euler, iterations 1 ls 4": dict(integrator="euler", iterations=1, ls_iterations=4),
+    "euler, iter 4 ls 8, frictionless walls": dict(integrator="euler", frictionless_walls=True),
+    "rk4, HIRO-literal contacts": dict(integrator="rk4", iterations=100, ls_iterations=50, contacts="hiro"),
+}
+
+
+def starts(layout_name: str, batch: int, rng: np.random.Generator, spread: bool) -> np.ndarray:
+    """(batch, 3) torso starts: the SPEC start, or spread uniformly over free cells."""
+    layout = get_layout(layout_name)
+    base = np.array([0.0, 0.0, 0.75 + layout.height_offset])
+    if not spread:
+        return np.tile(base, (batch, 1))
+    free = layout.cells_of(0)
+    cells = [free[k] for k in rng.integers(len(free), size=batch)]
+    xy = np.array([layout.cell_centre(*c) for c in cells]) + rng.uniform(-3, 3, (batch, 2))
+    return np.concatenate([xy, np.full((batch, 1), base[2])], axis=1)
+
+
+def rollout(
+    model: mujoco.MjModel,
+    start: np.ndarray,
+    noise: np.ndarray,
+    torques: np.ndarray,
+    push: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """One rollout; returns torso xyz per control step, upright flag, penetration."""
+    data = mujoco.MjData(model)
+    data.qpos[:15] = model.qpos0[:15] + noise
+    data.qpos[:3] = start + noise[:3]
+    data.qpos[3:7] /= np.linalg.norm(data.qpos[3:7])
+    torso = model.body("torso").id
+    xyz, upright, pen = [], [], 0.0
+    for ctrl in torques:
+        data.ctrl[:] = ctrl
+        data.xfrc_applied[torso, :2] = push
+        for _ in range(5):
+            mujoco.mj_step(model, data)
+        xyz.append(data.qpos[:3].copy())
+        upright.append(data.xmat[torso][8] > 0)
+        walls = [c.dist for c in data.contact[: data.ncon] if model.geom(c.geom2).name.startswith("wall")
+                 or model.geom(c.geom1).name.startswith("wall")]
+        pen = max([pen] + [-d for d in walls])
+    return {"xyz": np.array(xyz), "upright": np.array(upright), "pen": np.array(pen)}
+
+
+def run_variant(name, layout_name, overrides, starts_, noise, torques, pushes, perturb) -> dict:
+    """All rollouts of one variant, stacked."""
+    model = build_model(get_layout(layout_name), dataclasses.replace(PhysicsConfig(), **overrides))
+    outs = [
+        rollout(model, s + perturb, n, t, p)
+        for s, n, t, p in zip(starts_, noise, torques, pushes, strict=True)
+    ]
+    return {k: np.stack([o[k] for o in outs]) for k in outs[0]}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="antmaze")
+    p.add_argument("--steps", type=int, default=500)
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--push", type=float, default=0.0, help="torso push (N), random direction")
+    p.add_argument("--spread", action="store_true", help="start anywhere in free space")
+    p.add_argument("--variants", default=";".join(VARIANTS), help="';'-separated")
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    rng = np.random.default_rng(a.seed)
+    starts_ = starts(a.env, a.batch, rng, a.spread)
+    noise = rng.uniform(-0.1, 0.1, (a.batch, 15))
+    torques = rng.uniform(-30, 30, (a.batch, a.steps, 8))
+    angle = rng.uniform(0, 2 * np.pi, a.batch)
+    pushes = a.push * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    names = a.variants.split(";")
+    results = {}
+    for name in names:
+        perturb = 1e-6 if "perturbed" in name else 0.0
+        results[name] = run_variant(name, a.env, VARIANTS[name], starts_, noise, torques, pushes, perturb)
+    ref = results[names[0]]
+    marks = sorted({min(100, a.steps), a.steps})
+    print(f"{a.env}, batch {a.batch}, {a.steps} control steps, push {a.push} N, spread {a.spread}")
+    cols = [f"xy RMS diff @{m}" for m in marks] + [
+        "z RMS diff (all t)", "mean z", "mean |dxy| end", "upside-down frac", "max wall pen."]
+    print("| variant | " + " | ".join(cols) + " |")
+    print("|---" * (len(cols) + 1) + "|")
+    for name, r in results.items():
+        dxy = [np.sqrt(np.mean(np.sum((r["xyz"][:, m - 1, :2] - ref["xyz"][:, m - 1, :2]) ** 2, -1))) for m in marks]
+        dz = np.sqrt(np.mean((r["xyz"][..., 2] - ref["xyz"][..., 2]) ** 2))
+        disp = np.mean(np.linalg.norm(r["xyz"][:, -1, :2] - starts_[:, :2], axis=-1))
+        vals = dxy + [dz, r["xyz"][..., 2].mean(), disp, 1 - r["upright"].mean(), r["pen"].max()]
+        print(f"| {name} | " + " | ".join(f"{v:.3f}" for v in vals) + " |")
+
+
+if __name__ == "__main__":
+    main()
