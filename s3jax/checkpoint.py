@@ -118,7 +118,9 @@ class RunCheckpointer:
         payload = self._payload(template)
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, payload)
         restored = mngr.restore(epoch, args=ocp.args.StandardRestore(abstract))
-        if not self.save_buffers:
+        if not self.save_buffers and not isinstance(
+            jax.tree.leaves(template.worker_buffer)[0], jax.ShapeDtypeStruct
+        ):
             restored = restored.replace(
                 worker_buffer=template.worker_buffer, manager_buffer=template.manager_buffer
             )

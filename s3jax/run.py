@@ -77,6 +77,7 @@ def run_population(
     state = trainer.init_population(keys, hyper)
 
     record = config_record(config, hypers, labels)
+    record["save_buffers"] = save_buffers
     start_epoch = 0
     ckpt = None
     if run_dir is not None:

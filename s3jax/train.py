@@ -150,6 +150,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         low=tuple(float(x) for x in low[:2]), high=tuple(float(x) for x in high[:2]),
         cell=config.adjacency_cell,
     )
+    embed = adj.Embedding().apply
     n_lo = config.worker_updates_per_period()
     n_hi = config.manager_updates_per_period()
     n_mdn = config.mdn_updates_per_period()
@@ -186,7 +187,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
     def manager_penalty(agent: Agent, hyper: HyperArrays):
         def penalty(obs, subgoal):
             return adj.adjacency_penalty(
-                agent.adjacency.params, obs[..., :2], subgoal[..., :2],
+                agent.adjacency.params, embed, obs[..., :2], subgoal[..., :2],
                 coef=hyper.adjacency_coef, margin=hyper.adjacency_margin,
             )
         return penalty
@@ -447,17 +448,18 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         e = config.num_eval_episodes
         states = jax.vmap(env.reset)(jax.random.split(key, e))
         states = jax.vmap(env.with_goal, in_axes=(0, None))(states, env.eval_goal)
+        dummy_keys = jax.random.split(key, e)  # policies are deterministic (noise 0)
 
         def period(env_state, _):
             obs0, goal = env_state.obs, env_state.info["goal"]
-            subgoal = jax.vmap(manager_act, in_axes=(None, 0, 0, None, None))(
-                agent, obs0, goal, jnp.zeros((e, 2), jnp.uint32), 0.0
+            subgoal = jax.vmap(manager_act, in_axes=(None, 0, 0, 0, None))(
+                agent, obs0, goal, dummy_keys, 0.0
             )
 
             def step(carry, _):
                 s, g = carry
-                action = jax.vmap(worker_act, in_axes=(None, 0, 0, None, None))(
-                    agent, s.obs, g, jnp.zeros((e, 2), jnp.uint32), 0.0
+                action = jax.vmap(worker_act, in_axes=(None, 0, 0, 0, None))(
+                    agent, s.obs, g, dummy_keys, 0.0
                 )
                 s2 = jax.vmap(env.step)(s, action)
                 g2 = hi.subgoal_transition(s.obs[:, :gd], g, s2.obs[:, :gd])

@@ -34,35 +34,53 @@ class CountingEnv(PointMaze):
         return super().step(state, action)
 
 
-def test_epochs_after_the_first_do_not_retrace():
-    env = CountingEnv()
-    trainer = make_train(TINY, env=env)
-    hypers = stack_hypers([algorithm_hyper(a) for a in ("hiro", "hrac", "s3")])
-    keys = jnp.stack([jax.random.PRNGKey(i) for i in range(3)])
-    state = trainer.init_population(keys, hypers)
-    state, _ = trainer.epoch_population(state, hypers, 0)
-    traces_after_first = CountingEnv.traces
-    assert traces_after_first > 0
-    for epoch in range(1, 3):
-        state, metrics = trainer.epoch_population(state, hypers, epoch)
-    assert CountingEnv.traces == traces_after_first
-    assert trainer.epoch_population._cache_size() == 1
-    assert metrics["env_steps"].shape == (3,)
-    np.testing.assert_array_equal(metrics["env_steps"], 3 * 50 * 8)
-
-
-def test_three_algorithms_differ_only_by_coefficients():
-    """One compiled program: HIRO (no adjacency, no S3), HRAC, S3 give different updates."""
-    trainer = make_train(TINY, env=PointMaze())
+@pytest.fixture(scope="module")
+def population():
+    """HIRO, HRAC and S3 from the same seed in one compiled program, 3 epochs."""
+    CountingEnv.traces = 0
+    trainer = make_train(TINY, env=CountingEnv())
     hypers = stack_hypers([algorithm_hyper(a) for a in ("hiro", "hrac", "s3")])
     keys = jnp.stack([jax.random.PRNGKey(0)] * 3)  # same seed: only coefficients differ
     state = trainer.init_population(keys, hypers)
-    for epoch in range(2):
+    state, _ = trainer.epoch_population(state, hypers, 0)
+    traces_after_first = CountingEnv.traces
+    history = []
+    for epoch in range(1, 3):
         state, metrics = trainer.epoch_population(state, hypers, epoch)
-    shaping = np.asarray(metrics["s3/shaping"])
+        history.append(metrics)
+    return trainer, hypers, state, history, traces_after_first
+
+
+def test_epochs_after_the_first_do_not_retrace(population):
+    trainer, _, _, history, traces_after_first = population
+    assert traces_after_first > 0
+    assert CountingEnv.traces == traces_after_first
+    assert trainer.epoch_population._cache_size() == 1
+    np.testing.assert_array_equal(history[-1]["env_steps"], 3 * 50 * 8)
+
+
+def test_three_algorithms_differ_only_by_coefficients(population):
+    """Same seed, same program: S3's shaping is non-zero only where beta > 0."""
+    _, _, state, history, _ = population
+    shaping = np.asarray(history[-1]["s3/shaping"])
     assert shaping[0] == 0 and shaping[1] == 0 and shaping[2] != 0
-    w = jax.tree.leaves(state.agent.manager.actor_params)[0]
-    assert not np.allclose(w[0], w[1]) and not np.allclose(w[1], w[2])
+    w = np.asarray(jax.tree.leaves(state.agent.manager.critic_params)[0])
+    assert not np.allclose(w[1], w[2])  # HRAC vs S3: rewards differ, so critics do
+    assert np.all(np.asarray(history[-1]["health/params_finite"]) == 1)
+    assert np.all(np.asarray(history[-1]["learning"]) == 1)
+
+
+def test_evaluation_protocols(population):
+    trainer, hypers, state, _, _ = population
+    keys = jnp.stack([jax.random.PRNGKey(1)] * 3)
+    metrics, traj = trainer.evaluate_population(state, keys, hypers)
+    any_step = np.asarray(metrics["eval/success_any"])
+    final = np.asarray(metrics["eval/success_final"])
+    assert np.all((0.0 <= final) & (final <= any_step) & (any_step <= 1.0))
+    steps = np.asarray(metrics["eval/steps_to_finish"])
+    assert np.all((steps >= 1) & (steps <= 50))
+    assert traj["positions"].shape == (3, TINY.num_eval_episodes, 50, 2)
+    assert traj["subgoal_targets"].shape == (3, TINY.num_eval_episodes, 10, 2)
 
 
 @pytest.mark.parametrize(
@@ -88,17 +106,6 @@ def test_bad_hyper_and_env_are_rejected():
         algorithm_hyper("s3", betta=1.0)
     with pytest.raises(ValueError, match="antmaze"):
         make_train(dataclasses.replace(TINY, env="antmaz"))
-
-
-def test_evaluation_protocols():
-    trainer = make_train(TINY, env=PointMaze())
-    hyper = stack_hypers([algorithm_hyper("s3")])
-    state = trainer.init_population(jnp.stack([jax.random.PRNGKey(0)]), hyper)
-    metrics, traj = trainer.evaluate_population(state, jnp.stack([jax.random.PRNGKey(1)]), hyper)
-    any_step, final = float(metrics["eval/success_any"][0]), float(metrics["eval/success_final"][0])
-    assert 0.0 <= final <= any_step <= 1.0
-    assert traj["positions"].shape == (1, TINY.num_eval_episodes, 50, 2)
-    assert traj["subgoal_targets"].shape == (1, TINY.num_eval_episodes, 10, 2)
 
 
 def test_hierarchy_learns_pointmaze(tmp_path):

@@ -1,0 +1,86 @@
+"""``s3jax.load(path)``: a trained run, ready to call from notebooks and scripts."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+from s3jax import coarse_dynamics as cd
+from s3jax import hierarchy as hi
+from s3jax.checkpoint import RunCheckpointer, config_from_record, read_record
+from s3jax.config import Hyper, TrainConfig, stack_hypers
+
+
+@dataclasses.dataclass(frozen=True)
+class LoadedRun:
+    """One population member of a saved run.
+
+    ``manager(obs, goal) -> subgoal`` and ``worker(obs, subgoal) -> action`` are the
+    deterministic policies; ``mdn(obs, subgoal) -> MixtureParams`` is S3's coarse
+    dynamics model (``cd.predictive_moments`` turns it into mean and covariance of the
+    predicted displacement s_{t+c} - s_t). All accept batched inputs.
+    """
+
+    config: TrainConfig
+    hyper: Hyper
+    label: str
+    epoch: int
+    trainer: object
+    state: object  # this member's TrainState
+    manager: Callable
+    worker: Callable
+    mdn: Callable
+
+    def evaluate(self, key: jnp.ndarray):
+        """Deterministic evaluation episodes: (metrics, trajectory) as in training."""
+        from s3jax.config import hyper_arrays
+
+        return self.trainer.evaluate(self.state.agent, key, hyper_arrays(self.hyper))
+
+
+def load(path: str | Path, member: int | str = 0, epoch: int | None = None,
+         best: bool = False) -> LoadedRun:
+    """Load member ``member`` (index or label) of the run in ``path`` (a run directory)."""
+    from s3jax.train import make_train
+
+    path = Path(path)
+    config, hypers, labels = config_from_record(read_record(path))
+    index = labels.index(member) if isinstance(member, str) else int(member)
+    if not 0 <= index < len(labels):
+        raise ValueError(f"member {member!r} not in this run; members: {labels}")
+    trainer = make_train(config)
+    hyper = stack_hypers(hypers)
+    keys = jnp.stack([jax.random.PRNGKey(0)] * len(labels))
+    template = jax.eval_shape(trainer.init_population, keys, hyper)
+    ckpt = RunCheckpointer(path, save_buffers=_has_buffers(path))
+    epoch, state = ckpt.restore(template, epoch=epoch, best=best)
+    ckpt.close()
+    state = state.replace(worker_buffer=None, manager_buffer=None)  # not needed to act
+    member_state = jax.tree.map(lambda x: x[index], state)
+    agent = member_state.agent
+
+    def manager(obs, goal):
+        return trainer.manager_nets.act(agent.manager.actor_params,
+                                        hi.manager_observation(obs, goal))
+
+    def worker(obs, subgoal):
+        return trainer.worker_nets.act(agent.worker.actor_params,
+                                       hi.worker_observation(obs, subgoal))
+
+    def mdn(obs, subgoal):
+        return trainer.mdn.apply(agent.mdn.params, cd.mdn_input(obs, subgoal))
+
+    return LoadedRun(config=config, hyper=hypers[index], label=labels[index], epoch=epoch,
+                     trainer=trainer, state=member_state, manager=jax.jit(manager),
+                     worker=jax.jit(worker), mdn=jax.jit(mdn))
+
+
+def _has_buffers(path: Path) -> bool:
+    import json
+
+    record = json.loads((path / "config.json").read_text())
+    return bool(record.get("save_buffers", True))
