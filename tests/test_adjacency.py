@@ -15,6 +15,8 @@ from s3jax.adjacency import (
     update_adjacency,
 )
 
+EMBED_PARAMS = jax.jit(Embedding().init)(jax.random.key(0), jnp.zeros(2))
+
 
 def identity(params, x):
     """psi = identity: distances are plain Euclidean distances (hand-computable)."""
@@ -133,9 +135,9 @@ def test_penalty_zero_within_margin_and_differentiable_outside():
     grad = jax.grad(lambda g: adjacency_penalty(None, identity, s, g))(far)
     np.testing.assert_allclose(grad, [[20.0 / 3, 0.0], [0.0, 0.0], [0.0, 0.0]], atol=1e-6)
     # through the real embedding: finite, non-zero gradient in the subgoal
-    params = Embedding().init(jax.random.key(0), jnp.zeros(2))
-    apply = Embedding().apply
-    big = jnp.full((3, 2), 30.0)
-    assert float(adjacency_penalty(params, apply, s, big)) > 0.0
-    g = jax.grad(lambda g: adjacency_penalty(params, apply, s, g))(big)
+    penalty = jax.jit(
+        jax.value_and_grad(lambda g: adjacency_penalty(EMBED_PARAMS, Embedding().apply, s, g))
+    )
+    value, g = penalty(jnp.full((3, 2), 30.0))
+    assert float(value) > 0.0
     assert jnp.all(jnp.isfinite(g)) and jnp.abs(g).sum() > 0
