@@ -265,6 +265,25 @@ def cvar_upper(values: Array, alpha: Array | float) -> Array:
     return jnp.sum(ordered * weights, axis=-1) / mass
 
 
+def mixture_sample(key: Array, params: MixtureParams, num_samples: int) -> Array:
+    """Draw ``num_samples`` points from the mixture: ``[num_samples, ..., D]``.
+
+    Same law as ``mixture_distribution(params).sample``: component k ~ Categorical(alpha),
+    then mu_k + L_k eps with eps ~ N(0, I). Written directly (one categorical draw, one
+    gather, one mat-vec) because it compiles several times faster than the distrax/TFP
+    path, which matters inside the big training jit.
+    """
+    k_comp, k_eps = jax.random.split(key)
+    batch = params.logits.shape[:-1]
+    d = params.means.shape[-1]
+    comp = jax.random.categorical(k_comp, params.logits, shape=(num_samples,) + batch)
+    idx = comp[..., None, None]  # [N, ..., 1, 1]
+    mean = jnp.take_along_axis(params.means[None], idx, axis=-2)[..., 0, :]
+    tril = jnp.take_along_axis(params.scale_tril[None], idx[..., None], axis=-3)[..., 0, :, :]
+    eps = jax.random.normal(k_eps, (num_samples,) + batch + (d,), params.means.dtype)
+    return mean + jnp.einsum("...ij,...j->...i", tril, eps)
+
+
 def dispersion_cvar(
     params: MixtureParams,
     subgoal: Array,
@@ -274,11 +293,11 @@ def dispersion_cvar(
 ) -> Array:
     """CVaR_alpha of the miss-distance ||X - g|| with X drawn from the MDN mixture itself.
 
-    Monte Carlo with a static number ``cvar_samples`` of draws per batch element; the
-    estimator is the empirical CVaR of :func:`cvar_upper` (consistent, biased low for
-    small samples). Returns ``[...]``.
+    Monte Carlo with a static number ``cvar_samples`` of draws per batch element
+    (:func:`mixture_sample`); the estimator is the empirical CVaR of :func:`cvar_upper`
+    (consistent, biased low for small samples). Returns ``[...]``.
     """
-    samples = mixture_distribution(params).sample(seed=key, sample_shape=(cvar_samples,))
+    samples = mixture_sample(key, params, cvar_samples)
     gd = subgoal.shape[-1]
     miss = jnp.linalg.norm(samples[..., :gd] - subgoal, axis=-1)  # [N, ...]
     return cvar_upper(jnp.moveaxis(miss, 0, -1), cvar_alpha)
@@ -491,6 +510,7 @@ __all__ = [
     "mdn_update",
     "mixture_distribution",
     "mixture_moments",
+    "mixture_sample",
     "potential",
     "predictive_moments",
     "select_dispersion",

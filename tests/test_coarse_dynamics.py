@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 from s3jax import coarse_dynamics as cd
 
 
+@functools.partial(jax.jit, static_argnums=(1, 2, 3))
 def _random_mixture(key: jax.Array, batch: tuple[int, ...], k: int, d: int) -> cd.MixtureParams:
     """Random well-conditioned mixture parameters with batch shape ``batch``."""
     k1, k2, k3 = jax.random.split(key, 3)
@@ -34,24 +37,37 @@ def _np_moments(p: cd.MixtureParams) -> tuple[np.ndarray, np.ndarray]:
 # ---------------------------------------------------------------------------- moments
 
 
-def test_mixture_covariance_matches_monte_carlo():
-    p = _random_mixture(jax.random.PRNGKey(0), (), k=3, d=3)
-    mean, cov = cd.predictive_moments(p)
-    n = 400_000
-    x = np.asarray(
-        cd.mixture_distribution(p).sample(seed=jax.random.PRNGKey(1), sample_shape=(n,)),
-        np.float64,
-    )
+def _check_sample_moments(x: np.ndarray, mean: jax.Array, cov: jax.Array) -> None:
+    """Sample mean/covariance of ``x [n, D]`` agree with (mean, cov) within 5 standard errors.
+
+    The standard error of each sample-covariance entry is estimated from the samples
+    themselves, sqrt(Var[(x_i - m_i)(x_j - m_j)] / n), so the tolerance adapts to the
+    mixture's (non-Gaussian) fourth moments; 5 SE ~ a 1-in-10^6 false alarm per entry.
+    """
+    n = x.shape[0]
     mc_mean = x.mean(0)
     c = x - mc_mean
     prods = c[:, :, None] * c[:, None, :]
-    mc_cov = prods.mean(0)
-    # Standard error of each sample-covariance entry, from the samples themselves:
-    # Var[(x_i - m_i)(x_j - m_j)] / n. 5 standard errors ~ a 1-in-10^6 false alarm per entry.
     se_cov = prods.std(0) / np.sqrt(n)
     se_mean = x.std(0) / np.sqrt(n)
     assert np.all(np.abs(np.asarray(mean) - mc_mean) < 5 * se_mean + 1e-4)
-    assert np.all(np.abs(np.asarray(cov) - mc_cov) < 5 * se_cov + 1e-4)
+    assert np.all(np.abs(np.asarray(cov) - prods.mean(0)) < 5 * se_cov + 1e-4)
+
+
+def test_mixture_covariance_matches_monte_carlo():
+    p = _random_mixture(jax.random.PRNGKey(0), (), k=3, d=3)
+    mean, cov = cd.predictive_moments(p)
+    n = 200_000
+    # samples of the distrax mixture
+    x = cd.mixture_distribution(p).sample(seed=jax.random.PRNGKey(1), sample_shape=(n,))
+    _check_sample_moments(np.asarray(x, np.float64), mean, cov)
+    # and of the direct sampler used for CVaR (same law)
+    x2 = cd.mixture_sample(jax.random.PRNGKey(2), p, n)
+    assert x2.shape == (n, 3)
+    _check_sample_moments(np.asarray(x2, np.float64), mean, cov)
+    # the direct sampler keeps batch shapes: [n, ...batch, D]
+    pb = _random_mixture(jax.random.PRNGKey(3), (2, 4), k=3, d=3)
+    assert cd.mixture_sample(jax.random.PRNGKey(4), pb, 5).shape == (5, 2, 4, 3)
     # and the between-mode term matters here (means 3 apart, component stds ~ 1)
     within = np.einsum(
         "k,kij->ij",
@@ -86,8 +102,8 @@ def test_single_component_reduces_to_component():
 def test_mdn_outputs_spd_covariances():
     mdn = cd.MDN(num_components=4, out_dim=3, hidden=(16,))
     x = 3.0 * jax.random.normal(jax.random.PRNGKey(4), (64, 7))
-    params = mdn.init(jax.random.PRNGKey(5), x)
-    out = mdn.apply(params, x)
+    params = jax.jit(mdn.init)(jax.random.PRNGKey(5), x)
+    out = jax.jit(mdn.apply)(params, x)
     assert out.logits.shape == (64, 4)
     assert out.means.shape == (64, 4, 3)
     assert out.scale_tril.shape == (64, 4, 3, 3)
@@ -121,7 +137,7 @@ def test_dispersion_index():
 def test_dispersions_against_direct_computation():
     p = _random_mixture(jax.random.PRNGKey(6), (8,), k=3, d=3)
     g = jax.random.normal(jax.random.PRNGKey(7), (8, 3))
-    vals = np.asarray(cd.dispersion_all(p, g, jax.random.PRNGKey(8)))
+    vals = np.asarray(jax.jit(cd.dispersion_all)(p, g, jax.random.PRNGKey(8)))
     assert vals.shape == (8, 5)
     ref_mean, ref_cov = _np_moments(p)
     np.testing.assert_allclose(vals[:, 0], np.trace(ref_cov, axis1=-2, axis2=-1), rtol=1e-4)
@@ -130,11 +146,13 @@ def test_dispersions_against_direct_computation():
     miss = np.trace(ref_cov, axis1=-2, axis2=-1) + np.sum((ref_mean - np.asarray(g)) ** 2, -1)
     np.testing.assert_allclose(vals[:, 3], miss, rtol=1e-4)
     # convenience form and traced selection agree with the stacked values
-    for i, name in enumerate(cd.DISPERSIONS):
-        one = cd.dispersion(name, p, g, jax.random.PRNGKey(8))
-        np.testing.assert_allclose(one, vals[:, i], rtol=1e-5, atol=1e-6)
-        sel = jax.jit(cd.select_dispersion)(jnp.asarray(vals), jnp.int32(i))
-        np.testing.assert_allclose(sel, vals[:, i])
+    each = jax.jit(
+        lambda p, g, k: jnp.stack([cd.dispersion(n, p, g, k) for n in cd.DISPERSIONS], -1)
+    )(p, g, jax.random.PRNGKey(8))
+    np.testing.assert_allclose(each, vals, rtol=1e-5, atol=1e-6)
+    sel = jax.jit(cd.select_dispersion)
+    for i in range(len(cd.DISPERSIONS)):
+        np.testing.assert_allclose(sel(jnp.asarray(vals), jnp.int32(i)), vals[:, i])
     # per-member traced index inside vmap
     idx = jnp.arange(8) % 5
     picked = jax.vmap(cd.select_dispersion)(jnp.asarray(vals), idx)
@@ -183,11 +201,12 @@ def test_cvar_against_large_sample_numpy():
     ref = np.sort(dist)[-int(alpha * n) :].mean()
     # large static sample count: the JAX estimator converges to the same value
     # (sd of a 20k-sample CVaR_0.1 estimate ~ sd(tail)/sqrt(2000) < 1% of the value here)
-    big = float(cd.dispersion("cvar", p, g, jax.random.PRNGKey(12), alpha, cvar_samples=20_000))
+    cvar = jax.jit(functools.partial(cd.dispersion, "cvar"), static_argnums=4)
+    big = float(cvar(p, g, jax.random.PRNGKey(12), alpha, 20_000))
     assert abs(big - ref) < 0.03 * ref
     # default 64 samples: finite, positive, batched over keys, same order as the truth
     keys = jax.random.split(jax.random.PRNGKey(13), 256)
-    small = jax.vmap(lambda k: cd.dispersion("cvar", p, g, k, alpha))(keys)
+    small = jax.jit(jax.vmap(lambda k: cvar(p, g, k, alpha, 64)))(keys)
     assert np.all(np.isfinite(small)) and np.all(small > 0)
     assert abs(float(small.mean()) - ref) < 0.2 * ref
     # CVaR exceeds the mean miss-distance
@@ -269,29 +288,27 @@ def _true_cov(x: jax.Array) -> np.ndarray:
 def test_mdn_fit_bimodal():
     mdn = cd.MDN(num_components=2, out_dim=2, hidden=(64, 64))
     x, y = _bimodal_data(jax.random.PRNGKey(20), 2048)
-    state = cd.init_mdn(jax.random.PRNGKey(21), mdn, 3)
-    nll0 = float(cd.mdn_nll(state.params, mdn, x, y))
+    xt = jnp.array([[0.5, 0.5, 0.0], [-0.5, -0.5, 0.3], [0.0, 0.8, -0.7]])
 
     @jax.jit
     def train(state):
         def body(s, _):
             return cd.mdn_update(mdn, s, x, y, jnp.float32(3e-3))
 
-        return jax.lax.scan(body, state, None, length=600)
+        state, nlls = jax.lax.scan(body, state, None, length=600)
+        return state, nlls, cd.predictive_moments(mdn.apply(state.params, xt))
 
-    state, nlls = train(state)
-    nll1 = float(cd.mdn_nll(state.params, mdn, x, y))
+    state, nlls, (mean, cov) = train(cd.init_mdn(jax.random.PRNGKey(21), mdn, 3))
+    nll0, nll1 = float(nlls[0]), float(nlls[-1])  # losses before the first / last step
     assert int(state.step) == 600
     # The truth's conditional entropy is at most log(2) + log(2 pi e 0.25^2) ~ 0.76 nats
     # (less where the modes overlap); the initial NLL is ~5.
     assert nll1 < nll0 - 2.5, (nll0, nll1)
-    xt = jnp.array([[0.5, 0.5, 0.0], [-0.5, -0.5, 0.3], [0.0, 0.8, -0.7]])
-    _, cov = cd.predictive_moments(mdn.apply(state.params, xt))
     true = _true_cov(np.asarray(xt))
     rel = np.linalg.norm(np.asarray(cov) - true, axis=(1, 2)) / np.linalg.norm(true, axis=(1, 2))
     assert np.all(rel < 0.2), rel  # ~0.03-0.11 at this seed; untrained ~1
-    # a unimodal read of the data would get the mean wrong by ~v; the mixture is centred
-    mean, _ = cd.predictive_moments(mdn.apply(state.params, xt))
+    # a unimodal fit would still be centred, but only a two-mode one gets both the
+    # centre (~0) and the between-mode covariance v v^T right
     assert np.all(np.abs(np.asarray(mean)) < 0.3)
 
 
@@ -300,26 +317,28 @@ def test_mdn_update_vmaps_over_learning_rates():
     x, y = _bimodal_data(jax.random.PRNGKey(30), 128)
     state = cd.init_mdn(jax.random.PRNGKey(31), mdn, 3)
     lrs = jnp.array([0.0, 1e-3, 1e-2])
-    new, nll = jax.jit(jax.vmap(cd.mdn_update, in_axes=(None, None, None, None, 0)), static_argnums=0)(
-        mdn, state, x, y, lrs
-    )
+
+    @jax.jit
+    def two_steps(state, lrs):
+        # step 1: one shared state, a population of learning rates
+        new, nll = jax.vmap(lambda lr: cd.mdn_update(mdn, state, x, y, lr))(lrs)
+        # step 2: a population of states and learning rates
+        new2, _ = jax.vmap(lambda s, lr: cd.mdn_update(mdn, s, x, y, lr))(new, lrs)
+        return new, nll, new2
+
+    new, nll, new2 = two_steps(state, lrs)
     assert nll.shape == (3,)
     np.testing.assert_allclose(nll, nll[0])  # same loss before the step
     leaves0 = jax.tree_util.tree_leaves(state.params)
     leaves = jax.tree_util.tree_leaves(new.params)
-    # lr = 0 leaves params unchanged; larger lr moves them further (Adam: ~lr per entry)
     for p0, p in zip(leaves0, leaves, strict=True):
         assert p.shape == (3,) + p0.shape
+        # lr = 0 leaves params unchanged; the step is -lr * (a direction independent of lr)
         np.testing.assert_array_equal(p[0], p0)
-    moves = [
-        sum(float(jnp.abs(p[i] - p0).max()) for p0, p in zip(leaves0, leaves, strict=True))
-        for i in range(3)
-    ]
-    assert moves[0] == 0.0 and 5 * moves[1] < moves[2]
-    # each member equals the unbatched update with that lr
-    single, _ = jax.jit(cd.mdn_update, static_argnums=0)(mdn, state, x, y, 1e-2)
-    for a, b in zip(jax.tree_util.tree_leaves(single.params), leaves, strict=True):
-        np.testing.assert_allclose(a, b[2], rtol=1e-5, atol=1e-7)
-    # a second step with a population of states also vmaps
-    new2, _ = jax.jit(jax.vmap(lambda s, lr: cd.mdn_update(mdn, s, x, y, lr)))(new, lrs)
+        np.testing.assert_allclose(p[2] - p0, 10.0 * (p[1] - p0), rtol=1e-2, atol=1e-6)
+        # Adam's first step moves each entry by ~lr (|m_hat / sqrt(v_hat)| ~ 1)
+        assert float(jnp.abs(p[2] - p0).max()) == pytest.approx(1e-2, rel=1e-2)
     np.testing.assert_array_equal(new2.step, [2, 2, 2])
+    for p0, p in zip(leaves0, jax.tree_util.tree_leaves(new2.params), strict=True):
+        np.testing.assert_array_equal(p[0], p0)
+        assert float(jnp.abs(p[2] - p0).max()) > 1.5e-2

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -63,9 +65,11 @@ def _linear_worker(key):
     def policy(x):
         return x @ w.T
 
+    policy.weight = np.asarray(w, np.float64)
     return policy
 
 
+@functools.partial(jax.jit, static_argnums=1)
 def _rollout(key, policy, true_subgoal):
     """States s_0..s_{c-1}: a random walk; actions from the worker chasing ``true_subgoal``."""
     k1, k2 = jax.random.split(key)
@@ -84,17 +88,23 @@ def test_correction_scores_match_explicit_h_roll():
     g_true = jax.random.uniform(kg, (B, GD), minval=-8, maxval=8)
     obs_seq, actions = _rollout(kr, policy, g_true)
     cands = jax.random.uniform(kc, (B, 4, GD), minval=-10, maxval=10)
-    got = np.asarray(hi.correction_scores(policy, obs_seq, actions, cands, GD))
-    # reference: the literal recursion g_{i+1} = h(s_i, g_i, s_{i+1}), one candidate at a time
+    scores_fn = jax.jit(hi.correction_scores, static_argnums=(0, 4))
+    got = np.asarray(scores_fn(policy, obs_seq, actions, cands, GD))
+    # reference in numpy: the literal recursion g_{i+1} = s_i + g_i - s_{i+1}, one
+    # candidate at a time, worker input = (state with x, y zeroed, g_i)
+    w = policy.weight
+    obs_np, act_np, cand_np = (np.asarray(a, np.float64) for a in (obs_seq, actions, cands))
     ref = np.zeros((B, 4))
     for b in range(B):
         for m in range(4):
-            g = cands[b, m]
+            g = cand_np[b, m]
             for i in range(C):
-                a = policy(hi.worker_observation(obs_seq[b, i], g))
-                ref[b, m] += -0.5 * float(jnp.sum((a - actions[b, i]) ** 2))
+                s = obs_np[b, i].copy()
+                s[:2] = 0.0
+                a = w @ np.concatenate([s, g])
+                ref[b, m] += -0.5 * np.sum((a - act_np[b, i]) ** 2)
                 if i + 1 < C:
-                    g = hi.subgoal_transition(obs_seq[b, i, :GD], g, obs_seq[b, i + 1, :GD])
+                    g = obs_np[b, i, :GD] + g - obs_np[b, i + 1, :GD]
     np.testing.assert_allclose(got, ref, rtol=1e-4, atol=1e-3)
 
 
