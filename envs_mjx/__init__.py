@@ -10,7 +10,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from envs_mjx import ant_maze, layouts, point_maze, point_maze
+from envs_mjx import ant_maze, layouts, point_maze
 
 
 def _ant(name: str) -> Callable[[Any], ant_maze.AntMazeEnv]:

@@ -14,7 +14,7 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from envs_mjx.layouts import Layout
-from envs_mjx.mjcf import PhysicsConfig, build_model
+from envs_mjx.mjcf import PhysicsConfig, build_model, build_xml
 
 N_FRAMES = 5  # physics steps per control step (SPEC 1)
 EPISODE_LENGTH = 500
@@ -49,6 +49,8 @@ class AntMazeEnv(Env):
         )
         self.episode_length = EPISODE_LENGTH
         self.action_limit = ACTION_LIMIT
+        self.success_radius = SUCCESS_DISTANCE
+        self.xml: str = build_xml(layout, self.config)  # saved beside checkpoints
         self.n_frames = N_FRAMES
         self.dt = N_FRAMES * float(self.mj_model.opt.timestep)
         self._qpos0 = jnp.asarray(self.mj_model.qpos0, jnp.float32)
@@ -75,8 +77,11 @@ class AntMazeEnv(Env):
         qvel = jnp.zeros(self.mj_model.nv).at[:ANT_NV].set(
             RESET_QVEL_NOISE * jax.random.normal(k_vel, (ANT_NV,))
         )
+        # Kinematics only (body/geom poses for rendering): `mjx.step` recomputes all
+        # forces and contacts from qpos/qvel, and a full mjx.forward here would double
+        # the compile time of every program that resets.
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel)
-        data = mjx.forward(self.mjx_model, data)
+        data = mjx.kinematics(self.mjx_model, data)
         goal = jax.random.uniform(
             k_goal, (self.goal_dims,), minval=self.goal_low, maxval=self.goal_high
         )

@@ -37,7 +37,8 @@ class PhysicsConfig:
     """Physics settings of an Ant maze; defaults are the choices made for MJX (README.md).
 
     integrator: 'euler' | 'implicitfast' | 'rk4' (SPEC: rk4; MJX rk4 costs ~4x).
-    iterations / ls_iterations: Newton solver and line-search iteration caps.
+    iterations / ls_iterations: Newton solver and line-search iteration caps (10/10
+      matches the converged solver in C; 4/8 flips the ant in AntPush/AntFall).
     cone: 'pyramidal' | 'elliptic' (elliptic is ~3x slower in MJX).
     eulerdamp: implicit joint damping in the Euler integrator (MuJoCo default on).
     frictionless_walls: walls (not platforms, floor or blocks) get condim 1.
@@ -46,8 +47,8 @@ class PhysicsConfig:
     """
 
     integrator: Literal["euler", "implicitfast", "rk4"] = "euler"
-    iterations: int = 4
-    ls_iterations: int = 8
+    iterations: int = 10
+    ls_iterations: int = 10
     cone: Literal["pyramidal", "elliptic"] = "pyramidal"
     eulerdamp: bool = True
     frictionless_walls: bool = False

@@ -19,9 +19,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
+
+if __package__ in (None, ""):  # run as a file: import envs_mjx from this checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs_mjx.layouts import get_layout
 from envs_mjx.mjcf import PhysicsConfig, build_model
@@ -35,6 +40,8 @@ VARIANTS: dict[str, dict] = {
     "euler, iterations 4 ls 8": dict(integrator="euler"),
     "rk4, iterations 4 ls 8": dict(integrator="rk4"),
     "euler, iterations 1 ls 4": dict(integrator="euler", iterations=1, ls_iterations=4),
+    "euler, iterations 10 ls 10": dict(integrator="euler", iterations=10, ls_iterations=10),
+    "euler, iterations 20 ls 10": dict(integrator="euler", iterations=20, ls_iterations=10),
     "euler, iter 4 ls 8, frictionless walls": dict(integrator="euler", frictionless_walls=True),
     "rk4, HIRO-literal contacts": dict(integrator="rk4", iterations=100, ls_iterations=50, contacts="hiro"),
 }
@@ -46,7 +53,7 @@ def starts(layout_name: str, batch: int, rng: np.random.Generator, spread: bool)
     base = np.array([0.0, 0.0, 0.75 + layout.height_offset])
     if not spread:
         return np.tile(base, (batch, 1))
-    free = layout.cells_of(0)
+    free = [c for c in layout.cells_of(0) if layout.grid[c[0]][c[1]] != "M"]  # not in a block
     cells = [free[k] for k in rng.integers(len(free), size=batch)]
     xy = np.array([layout.cell_centre(*c) for c in cells]) + rng.uniform(-3, 3, (batch, 2))
     return np.concatenate([xy, np.full((batch, 1), base[2])], axis=1)

@@ -1,0 +1,158 @@
+"""Throughput of the envs_mjx Ant tasks against Brax's plain MJX `ant` (the yardstick).
+
+For each env and batch size: compile time and steady-state control / physics steps per
+second of `jit(vmap(lax.scan(env.step)))` over `--steps` control steps of random
+actions. A batch that runs out of memory ends that env's sweep. Prints a markdown
+table and writes it to --out.
+
+    python -m experiments.bench_envs --batch-sizes 1,16,128 --steps 20 --out bench.md
+    python -m experiments.bench_envs --override iterations=1 --override frictionless_walls=true
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import datetime
+import sys
+import time
+from pathlib import Path
+
+import brax.envs
+import jax
+import jax.numpy as jnp
+
+if __package__ in (None, ""):  # run as a file: import envs_mjx from this checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import envs_mjx
+
+DEFAULT_ENVS = "antmaze,antpush,antfall"
+YARDSTICK = "ant (brax mjx)"
+
+
+def parse_override(text: str) -> tuple[str, object]:
+    """'key=value' -> (key, python value); bare words stay strings, true/false are bools."""
+    key, value = text.split("=", 1)
+    lowered = value.lower()
+    if lowered in ("true", "false"):
+        return key, lowered == "true"
+    try:
+        return key, ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        return key, value
+
+
+def make_env(name: str, overrides: dict) -> tuple[object, int, float]:
+    """(env, physics steps per control step, action limit) for a bench entry."""
+    if name == YARDSTICK:
+        env = brax.envs.get_environment("ant", backend="mjx")
+        return env, int(env._n_frames), 1.0
+    env = envs_mjx.make(name, **overrides)
+    return env, env.n_frames, env.action_limit
+
+
+def rollout_fn(env, steps: int, action_limit: float):
+    """jit(vmap) of a scan of `steps` control steps under uniform random actions."""
+
+    def one(state, key):
+        def body(carry, k):
+            a = jax.random.uniform(k, (env.action_size,), minval=-action_limit, maxval=action_limit)
+            return env.step(carry, a), ()
+
+        state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
+        return state
+
+    return jax.jit(jax.vmap(one))
+
+
+def bench_one(env, n_frames: int, action_limit: float, batch: int, steps: int, repeats: int) -> dict:
+    """Compile time and steps/s of one env at one batch size."""
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    state = jax.jit(jax.vmap(env.reset))(keys)
+    fn = rollout_fn(env, steps, action_limit)
+    t0 = time.perf_counter()
+    compiled = fn.lower(state, keys).compile()
+    compile_s = time.perf_counter() - t0
+    state = jax.block_until_ready(compiled(state, keys))  # warm-up
+    t0 = time.perf_counter()
+    for r in range(repeats):
+        state = compiled(state, jax.random.split(jax.random.PRNGKey(r + 1), batch))
+    jax.block_until_ready(state.obs)
+    seconds = (time.perf_counter() - t0) / repeats
+    assert bool(jnp.all(jnp.isfinite(state.obs))), "non-finite observations"
+    control = batch * steps / seconds
+    return {"compile_s": compile_s, "call_s": seconds, "control": control, "physics": control * n_frames}
+
+
+def is_oom(err: Exception) -> bool:
+    text = str(err).lower()
+    return "resource_exhausted" in text or "out of memory" in text
+
+
+def run(names: list[str], batches: list[int], steps: int, repeats: int, overrides: dict) -> list[dict]:
+    """Bench rows (one per env and batch); an env's sweep stops at its first OOM."""
+    rows = []
+    for name in names:
+        env, n_frames, limit = make_env(name, overrides)
+        for batch in batches:
+            try:
+                res = bench_one(env, n_frames, limit, batch, steps, repeats)
+            except Exception as err:  # noqa: BLE001 - only OOM ends a sweep quietly
+                if not is_oom(err):
+                    raise
+                rows.append({"env": name, "batch": batch, "oom": True})
+                break
+            rows.append({"env": name, "batch": batch, "oom": False, **res})
+            print(f"{name} batch {batch}: {res['physics']:.0f} physics steps/s", flush=True)
+    return rows
+
+
+def table(rows: list[dict], header: str) -> str:
+    """Markdown table with the maze/ant physics-throughput ratio at each batch."""
+    ant = {r["batch"]: r for r in rows if r["env"] == YARDSTICK and not r["oom"]}
+    lines = [
+        header,
+        "",
+        "| env | batch | control steps/s | physics steps/s | s per call | compile s | vs ant |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if r["oom"]:
+            lines.append(f"| {r['env']} | {r['batch']} | out of memory | | | | |")
+            continue
+        ratio = r["physics"] / ant[r["batch"]]["physics"] if r["batch"] in ant else float("nan")
+        lines.append(
+            f"| {r['env']} | {r['batch']} | {r['control']:,.0f} | {r['physics']:,.0f} | "
+            f"{r['call_s']:.3f} | {r['compile_s']:.1f} | {ratio:.2f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--envs", default=DEFAULT_ENVS, help="comma-separated envs_mjx names")
+    p.add_argument("--batch-sizes", default="1,16,128,1024,4096,16384")
+    p.add_argument("--steps", type=int, default=100, help="control steps per timed call")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--override", action="append", default=[], help="config key=value")
+    p.add_argument("--no-yardstick", action="store_true", help="skip Brax's MJX ant")
+    p.add_argument("--out", default="bench_envs.md")
+    a = p.parse_args()
+    overrides = dict(parse_override(o) for o in a.override)
+    names = a.envs.split(",") + ([] if a.no_yardstick else [YARDSTICK])
+    batches = [int(b) for b in a.batch_sizes.split(",")]
+    rows = run(names, batches, a.steps, a.repeats, overrides)
+    device = jax.devices()[0]
+    header = (
+        f"{datetime.date.today()}, {device.platform} ({device.device_kind}), jax {jax.__version__}, "
+        f"{a.steps} control steps per call, overrides {overrides or 'none'}"
+    )
+    text = table(rows, header)
+    print(text)
+    with open(a.out, "w") as f:
+        f.write(text)
+
+
+if __name__ == "__main__":
+    main()

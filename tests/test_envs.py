@@ -1,0 +1,316 @@
+"""Tests of envs_mjx: interface (MJX), geometry and physics (C MuJoCo on env.mj_model),
+and MJX-vs-C agreement. One compiled (vmapped) reset and step per env, shared by every
+MJX test through a module-scoped fixture; long physics runs use C MuJoCo."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import envs_mjx
+from envs_mjx.layouts import CHASM, WALL, S, get_layout
+
+ANTS = ("antmaze", "antpush", "antfall")
+BATCH = 4
+# MJX (float32) vs C MuJoCo (float64), same model and random torques: max |qpos| difference
+MJX_C_TOL_FLIGHT = 1e-3  # 10 control steps, no contacts
+MJX_C_TOL_CONTACT = 3e-2  # 2 control steps through the first floor impact
+
+
+class Compiled:
+    """An env with its jitted vmapped reset and step (compiled once per module)."""
+
+    def __init__(self, name: str):
+        self.env = envs_mjx.make(name)
+        self.reset = jax.jit(jax.vmap(self.env.reset))
+        self.step = jax.jit(jax.vmap(self.env.step))
+
+
+@pytest.fixture(scope="module", params=ANTS)
+def compiled(request) -> Compiled:
+    return Compiled(request.param)
+
+
+@pytest.fixture(scope="module", params=ANTS)
+def model(request) -> tuple[str, mujoco.MjModel]:
+    """The C model of each env (default config), without compiling MJX code."""
+    return request.param, envs_mjx.make(request.param).mj_model
+
+
+def random_actions(key: jax.Array, n: int) -> jax.Array:
+    return jax.random.uniform(key, (n, BATCH, 8), minval=-30.0, maxval=30.0)
+
+
+def wall_cells(name: str) -> list[tuple[int, int]]:
+    return get_layout(name).cells_of(WALL)
+
+
+def torso_in_wall_cell(name: str, xy: np.ndarray) -> np.ndarray:
+    """Whether each torso position (..., 2) lies inside a wall cell."""
+    layout = get_layout(name)
+    inside = np.zeros(xy.shape[:-1], bool)
+    for i, j in wall_cells(name):
+        c = layout.cell_centre(i, j)
+        inside |= np.all(np.abs(xy - c) < S / 2, axis=-1)
+    return inside
+
+
+# ---------------------------------------------------------------- interface (MJX)
+
+
+def test_reset_step_shapes_and_no_nan(compiled: Compiled):
+    env = compiled.env
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(0), BATCH))
+    assert state.obs.shape == (BATCH, 30) and state.obs.dtype == jnp.float32
+    assert state.info["goal"].shape == (BATCH, env.goal_dims)
+    assert np.all(state.info["t"] == 0) and np.all(state.obs[:, -1] == 0)
+    for a in random_actions(jax.random.PRNGKey(1), 10):
+        state = compiled.step(state, a)
+    assert state.obs.shape == (BATCH, 30) and state.reward.shape == (BATCH,)
+    assert np.all(np.isfinite(state.obs)) and np.all(np.isfinite(state.reward))
+    assert np.all(state.info["t"] == 10)
+    np.testing.assert_allclose(state.obs[:, -1], 0.01, rtol=1e-6)
+    assert np.all(state.done == 0)
+    dist = np.linalg.norm(state.obs[:, : env.goal_dims] - state.info["goal"], axis=-1)
+    np.testing.assert_allclose(state.metrics["distance"], dist, rtol=1e-5)
+    np.testing.assert_allclose(state.reward, -dist, rtol=1e-5)
+    np.testing.assert_array_equal(state.metrics["success"], dist < 5.0)
+
+
+def test_attributes(compiled: Compiled):
+    env = compiled.env
+    assert (env.observation_size, env.action_size, env.action_limit) == (30, 8, 30.0)
+    assert env.episode_length == 500 and env.dt == pytest.approx(0.1)
+    low, high = env.world_bounds
+    assert low.shape == high.shape == env.eval_goal.shape == (env.goal_dims,)
+    assert np.all(low <= env.eval_goal) and np.all(env.eval_goal <= high)
+    assert env.mj_model.opt.timestep == pytest.approx(0.02)
+
+
+def test_reset_draws_fresh_noise(compiled: Compiled):
+    env = compiled.env
+    keys = jax.random.split(jax.random.PRNGKey(2), BATCH)
+    a, b = compiled.reset(keys), compiled.reset(jax.random.split(keys[0], BATCH))
+    qpos0 = env.mj_model.qpos0
+    for s in (a, b):
+        q = np.asarray(s.pipeline_state.qpos)
+        assert len({tuple(row) for row in q[:, :15].round(6)}) == BATCH  # keys differ
+        assert np.all(np.abs(q[:, :3] - qpos0[:3]) <= 0.1 + 1e-6)
+        np.testing.assert_allclose(q[:, 15:], np.broadcast_to(qpos0[15:], q[:, 15:].shape))
+        assert np.all(np.asarray(s.pipeline_state.qvel)[:, 14:] == 0)  # blocks at rest
+    assert not np.allclose(a.obs, b.obs)  # successive resets differ
+    if env.goal_dims == 2 and env.layout.name == "antmaze":
+        assert not np.allclose(a.info["goal"], b.info["goal"])
+        assert np.all(a.info["goal"] >= -4) and np.all(a.info["goal"] <= 20)
+    else:
+        np.testing.assert_allclose(a.info["goal"], np.broadcast_to(env.eval_goal, a.info["goal"].shape))
+
+
+def test_with_goal_recomputes_reward(compiled: Compiled):
+    env = compiled.env
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(3), BATCH))
+    goal = jnp.broadcast_to(env.eval_goal, (BATCH, env.goal_dims))
+    moved = jax.vmap(env.with_goal)(state, goal)
+    dist = np.linalg.norm(moved.obs[:, : env.goal_dims] - goal, axis=-1)
+    np.testing.assert_allclose(moved.reward, -dist, rtol=1e-5)
+    np.testing.assert_allclose(moved.metrics["distance"], dist, rtol=1e-5)
+    np.testing.assert_array_equal(moved.info["goal"], goal)
+
+
+def test_mjx_ant_stays_out_of_walls(compiled: Compiled):
+    """Ants thrown at 3 m/s at the nearest wall, stepped in MJX, stay out of it."""
+    name = compiled.env.layout.name
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(4), BATCH))
+    qvel = state.pipeline_state.qvel
+    direction = jnp.array([[-1.0, 0.0], [0.0, -1.0], [1.0, 0.0], [0.0, 1.0]])  # walls/blocks
+    state = state.replace(pipeline_state=state.pipeline_state.replace(qvel=qvel.at[:, :2].set(3 * direction)))
+    xy = []
+    for a in random_actions(jax.random.PRNGKey(5), 30):
+        state = compiled.step(state, a)
+        xy.append(np.asarray(state.obs[:, :2]))
+    assert not torso_in_wall_cell(name, np.stack(xy)).any()
+
+
+def mjx_and_c(compiled: Compiled, lift: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """qpos (BATCH, nq) after `steps` control steps of the same random torques from the
+    same reset state (torso lifted by `lift`), by the compiled env step and by mj_step."""
+    env = compiled.env
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(6), BATCH))
+    data = state.pipeline_state
+    state = state.replace(pipeline_state=data.replace(qpos=data.qpos.at[:, 2].add(lift)))
+    start = state.pipeline_state
+    actions = random_actions(jax.random.PRNGKey(7), steps)
+    for a in actions:
+        state = compiled.step(state, a)
+    m, d = env.mj_model, mujoco.MjData(env.mj_model)
+    c_qpos = []
+    for b in range(BATCH):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:] = np.asarray(start.qpos[b]), np.asarray(start.qvel[b])
+        for a in actions:
+            d.ctrl[:] = np.asarray(a[b])
+            mujoco.mj_step(m, d, nstep=5)
+        c_qpos.append(d.qpos.copy())
+    return np.asarray(state.pipeline_state.qpos), np.stack(c_qpos)
+
+
+def test_mjx_matches_c_mujoco_in_flight(compiled: Compiled):
+    """Without contacts (ant lifted 3 m) mjx.step and mj_step agree to float32 accuracy
+    over 10 control steps: actuation, joint limits, damping, Euler are the same."""
+    mjx_q, c_q = mjx_and_c(compiled, lift=3.0, steps=10)
+    np.testing.assert_allclose(mjx_q, c_q, atol=MJX_C_TOL_FLIGHT)
+
+
+def test_mjx_matches_c_mujoco_with_contacts(compiled: Compiled):
+    """From the reset drop onto the floor: MJX and C contact responses differ slightly at
+    impact (also in float64 with 100 solver iterations; README), so a looser tolerance."""
+    mjx_q, c_q = mjx_and_c(compiled, lift=0.0, steps=2)
+    np.testing.assert_allclose(mjx_q, c_q, atol=MJX_C_TOL_CONTACT)
+
+
+# ---------------------------------------------------------------- make()
+
+
+def test_make_rejects_unknown_name_and_override():
+    with pytest.raises(ValueError, match="antmaze"):
+        envs_mjx.make("antmaze2")
+    with pytest.raises(ValueError, match="integrator"):
+        envs_mjx.make("antmaze", not_a_setting=1)
+
+
+def test_make_applies_override():
+    env = envs_mjx.make("antmaze", integrator="rk4", iterations=7)
+    assert env.mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert env.mj_model.opt.iterations == 7
+
+
+# ---------------------------------------------------------------- geometry (C MuJoCo)
+
+
+def wall_contact(m: mujoco.MjModel, xyz: np.ndarray) -> bool:
+    """Whether the torso, placed at xyz, touches a wall geom."""
+    d = mujoco.MjData(m)
+    d.qpos[:3] = xyz
+    mujoco.mj_forward(m, d)
+    torso = m.geom("torso_geom").id
+    for c in d.contact[: d.ncon]:
+        other = c.geom2 if c.geom1 == torso else c.geom1 if c.geom2 == torso else None
+        if other is not None and m.geom(other).name.startswith("wall"):
+            return True
+    return False
+
+
+def test_torso_touches_walls_exactly_in_wall_cells(model):
+    name, m = model
+    layout = get_layout(name)
+    z = 0.75 + layout.height_offset
+    for i, j in wall_cells(name):
+        assert wall_contact(m, [*layout.cell_centre(i, j), z]), (i, j)
+    for i, j in layout.cells_of(0, CHASM):
+        assert not wall_contact(m, [*layout.cell_centre(i, j), z]), (i, j)
+
+
+def surface_height(m: mujoco.MjModel, d: mujoco.MjData, xy) -> tuple[float, str]:
+    """Height and geom name of the first surface a vertical ray from z=20 hits at xy."""
+    geom = np.zeros(1, np.int32)
+    dist = mujoco.mj_ray(m, d, np.array([*xy, 20.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geom)
+    return 20.0 - dist, m.geom(geom[0]).name
+
+
+def test_antfall_platforms_and_chasm():
+    m = envs_mjx.make("antfall").mj_model
+    layout = get_layout("antfall")
+    d = mujoco.MjData(m)
+    d.qpos[:3] = [100.0, 100.0, 0.75]  # ant out of the way of the rays
+    mujoco.mj_forward(m, d)
+    for i, j in layout.cells_of(0, CHASM):
+        code = layout.grid[i][j]
+        top, geom = surface_height(m, d, layout.cell_centre(i, j) + 1.0)
+        expected = {CHASM: (0.0, "floor"), "M": (8.0, "block_0_geom")}.get(code, (4.0, "platform"))
+        assert top == pytest.approx(expected[0], abs=1e-6), (i, j)
+        assert geom.startswith(expected[1]), (i, j, geom)
+
+
+# ---------------------------------------------------------------- physics (C MuJoCo)
+
+
+def c_rollouts(m: mujoco.MjModel, name: str, n: int, steps: int, push: float, seed: int) -> np.ndarray:
+    """Torso xy (n, steps, 2) of C rollouts from spread starts under random torques and a
+    constant random-direction push on the torso (drives ants into walls)."""
+    layout = get_layout(name)
+    rng = np.random.default_rng(seed)
+    free = [c for c in layout.cells_of(0) if layout.grid[c[0]][c[1]] != "M"]  # not in a block
+    torso = m.body("torso").id
+    out = np.zeros((n, steps, 2))
+    d = mujoco.MjData(m)
+    for k in range(n):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:2] = layout.cell_centre(*free[k % len(free)]) + rng.uniform(-3, 3, 2)
+        angle = rng.uniform(0, 2 * np.pi)
+        d.xfrc_applied[torso, :2] = push * np.array([np.cos(angle), np.sin(angle)])
+        for t in range(steps):
+            d.ctrl[:] = rng.uniform(-30, 30, 8)
+            mujoco.mj_step(m, d, nstep=5)
+            out[k, t] = d.qpos[:2]
+    return out
+
+
+def test_torso_never_enters_wall_cell(model):
+    name, m = model
+    xy = c_rollouts(m, name, n=16, steps=250, push=3.0, seed=0)  # 20k physics steps
+    assert not torso_in_wall_cell(name, xy).any()
+    moved = np.linalg.norm(xy[:, -1] - xy[:, 0], axis=-1)
+    assert np.median(moved) > 2.0  # the push really drove them (towards walls)
+
+
+def settle_next_to(m, d, xy, push_xy, steps: int) -> None:
+    """Place the ant at xy and push its torso with push_xy newtons for `steps` control steps."""
+    mujoco.mj_resetData(m, d)
+    d.qpos[:2] = xy
+    d.xfrc_applied[m.body("torso").id, :2] = push_xy
+    mujoco.mj_step(m, d, nstep=5 * steps)
+
+
+def test_antpush_ant_pushes_block():
+    m = envs_mjx.make("antpush").mj_model
+    d = mujoco.MjData(m)
+    settle_next_to(m, d, [-8.0, 8.0], [0.0, 0.0], steps=20)  # ant one cell away
+    # A free block only settles off its corner contacts with the walls (<= 2 margins).
+    assert np.all(np.abs(d.qpos[15:17]) < 0.03)
+    # Ant left of the block, dragged +x by 12 N (over its floor friction, ~9 N).
+    settle_next_to(m, d, [-4.6, 8.0], [12.0, 0.0], steps=50)
+    assert d.qpos[15] > 2.0, d.qpos[15:17]  # block slid +x along the corridor
+    assert abs(d.qpos[16]) < 0.05
+
+
+def test_antfall_block_fills_chasm_flush():
+    """Block pushed +y drops into the chasm; its top ends flush with the platforms (z=4)."""
+    m = envs_mjx.make("antfall").mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    d.qpos[:2] = [0.0, -2.0]  # ant out of the way
+    block = m.body("block_0").id
+    d.xfrc_applied[block, 1] = 0.2
+    mujoco.mj_step(m, d, nstep=5 * 300)
+    half_z = m.geom("block_0_geom").size[2]
+    top = d.xpos[block][2] + half_z
+    assert d.qpos[15] == pytest.approx(8.0, abs=0.05)  # y slide at its limit: over the chasm
+    assert top == pytest.approx(4.0, abs=0.05)  # flush with the platform tops
+    d.xfrc_applied[block] = 0
+    mujoco.mj_step(m, d, nstep=5 * 50)
+    assert d.xpos[block][2] + half_z == pytest.approx(4.0, abs=0.05)  # and stays there
+
+
+def test_antfall_ant_falls_into_chasm():
+    m = envs_mjx.make("antfall").mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    d.qpos[:2] = [0.0, 16.0]  # over the chasm cell (3, 1)
+    mujoco.mj_step(m, d, nstep=5 * 30)
+    assert d.qpos[2] < 1.5  # on the floor (z=0) of the chasm, 4 below the platforms
+    mujoco.mj_resetData(m, d)  # same drop time on a platform: stays up
+    mujoco.mj_step(m, d, nstep=5 * 30)
+    assert d.qpos[2] > 4.2
