@@ -1,0 +1,137 @@
+"""Full training-loop throughput against env-only rollouts at the same batch.
+
+For each (env, members P, envs per member N, worker UTD) it compiles one population
+epoch (1 episode = 500 steps of P*N envs with every update inside), times the second
+epoch, and in the same run times a random-action rollout of the same P*N envs (the
+learning overhead ratio). Two UTDs at the same shape give the cost of one worker
+gradient step by difference, from which a 5M-step run at the SPEC UTD is extrapolated
+(labelled as such). Prints a markdown table; writes it to --out.
+
+    python experiments/bench_train.py --envs antpush --members 1,15 --num-envs 256 \
+        --worker-utd 0.01,0.04
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import time
+
+import jax
+import jax.numpy as jnp
+
+from s3jax.config import TrainConfig, algorithm_hyper, stack_hypers
+from s3jax.train import make_train
+
+ALGOS = ("hiro", "hrac", "s3")
+
+
+def peak_gib() -> float:
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use", 0) / 2**30
+
+
+def env_rollout_s(env, batch: int, steps: int) -> float:
+    def one(key):
+        state = env.reset(key)
+
+        def body(s, k):
+            a = jax.random.uniform(k, (env.action_size,), minval=-env.action_limit,
+                                   maxval=env.action_limit)
+            return env.step(s, a), ()
+
+        state, _ = jax.lax.scan(body, state, jax.random.split(key, steps))
+        return state.obs
+
+    fn = jax.jit(jax.vmap(one))
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    jax.block_until_ready(fn(keys))
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(jax.random.split(jax.random.PRNGKey(1), batch)))
+    return time.perf_counter() - t0
+
+
+def bench(env_name: str, members: int, num_envs: int, worker_utd: float, base: TrainConfig):
+    config = dataclasses.replace(
+        base, env=env_name, num_envs=num_envs, worker_updates_per_step=worker_utd,
+        total_env_steps=10 * 500 * num_envs, hidden=base.hidden,
+    )
+    trainer = make_train(config)
+    hypers = stack_hypers([algorithm_hyper(ALGOS[i % 3]) for i in range(members)])
+    keys = jnp.stack([jax.random.PRNGKey(i) for i in range(members)])
+    state = trainer.init_population(keys, hypers)
+    t0 = time.perf_counter()
+    state, m = trainer.epoch_population(state, hypers, 0)
+    jax.block_until_ready(m)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    state, m = trainer.epoch_population(state, hypers, 1)
+    jax.block_until_ready(m)
+    epoch_s = time.perf_counter() - t0
+    steps = trainer.steps_per_epoch * members
+    rollout = env_rollout_s(trainer.env, members * num_envs, trainer.env.episode_length)
+    return {
+        "env": env_name, "P": members, "N": num_envs, "utd": worker_utd,
+        "T": trainer.env.episode_length,
+        "worker_steps": config.worker_updates_per_period() * trainer.env.episode_length
+        // config.manager_period,
+        "compile_s": first - epoch_s, "epoch_s": epoch_s, "steps_per_s": steps / epoch_s,
+        "env_only_s": rollout, "overhead": epoch_s / rollout, "peak_gib": peak_gib(),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--envs", default="antmaze,antpush,antfall")
+    p.add_argument("--members", default="1,15")
+    p.add_argument("--num-envs", default="256")
+    p.add_argument("--worker-utd", default="0.01,0.04")
+    p.add_argument("--batch-size", type=int, default=128)
+    p.add_argument("--out", default="bench_train.md")
+    a = p.parse_args()
+    base = TrainConfig(batch_size=a.batch_size, learning_starts=0)
+    rows = []
+    for env_name in a.envs.split(","):
+        for members in [int(x) for x in a.members.split(",")]:
+            for n in [int(x) for x in a.num_envs.split(",")]:
+                for utd in [float(x) for x in a.worker_utd.split(",")]:
+                    r = bench(env_name, members, n, utd, base)
+                    rows.append(r)
+                    print(r, flush=True)
+    dev = jax.devices()[0]
+    lines = [
+        f"{datetime.date.today()}, {dev.platform} ({dev.device_kind}), jax {jax.__version__}, "
+        f"batch {a.batch_size}, manager and MDN 1 step per manager transition",
+        "",
+        "| env | P | N/member | worker UTD | worker steps/episode | compile s | epoch s "
+        "| env steps/s (all members) | env-only s | overhead | peak GiB |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['env']} | {r['P']} | {r['N']} | {r['utd']:g} | {r['worker_steps']} | "
+            f"{r['compile_s']:.0f} | {r['epoch_s']:.2f} | {r['steps_per_s']:,.0f} | "
+            f"{r['env_only_s']:.2f} | {r['overhead']:.1f}x | {r['peak_gib']:.1f} |"
+        )
+    # Cost of one worker gradient step, from two UTDs at the same shape.
+    for i in range(len(rows) - 1):
+        a_, b_ = rows[i], rows[i + 1]
+        if (a_["env"], a_["P"], a_["N"]) == (b_["env"], b_["P"], b_["N"]) and b_["utd"] > a_["utd"]:
+            per = (b_["epoch_s"] - a_["epoch_s"]) / (b_["worker_steps"] - a_["worker_steps"])
+            rest = a_["epoch_s"] - per * a_["worker_steps"]
+            episodes = 5_000_000 / (a_["T"] * a_["N"])
+            spec = episodes * (rest + per * a_["T"] * a_["N"])
+            lines.append(
+                f"\n{a_['env']} P={a_['P']} N={a_['N']}: {per * 1e6:.0f} us per worker gradient "
+                f"step (all members at once); extrapolated 5M steps/member at SPEC UTD 1: "
+                f"{spec / 60:.1f} min; at UTD {a_['utd']:g}: {episodes * a_['epoch_s'] / 60:.1f} min"
+            )
+    text = "\n".join(lines) + "\n"
+    print(text)
+    with open(a.out, "w") as f:
+        f.write(text)
+
+
+if __name__ == "__main__":
+    main()

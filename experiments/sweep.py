@@ -1,0 +1,51 @@
+"""``make sweep ENV=antmaze SWEEP=experiments/sweeps/algos.yaml``: a population run.
+
+Each member's metrics land in ``<run_dir>/metrics.csv`` labelled by member; orbax
+checkpoints hold the whole population (``s3jax.load(run_dir, member=label)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import sys
+from pathlib import Path
+
+from s3jax.cli import trainer_summary
+from s3jax.config import TrainConfig
+from s3jax.run import run_population
+from s3jax.sweep import check_fits, load_sweep
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", default="antmaze")
+    p.add_argument("--sweep", required=True, help="YAML file (see s3jax/sweep.py)")
+    p.add_argument("--steps", type=int, default=None, help="env steps per member")
+    p.add_argument("--name", default=None, help="run directory name under runs/")
+    p.add_argument("--resume", action="store_true", help="continue runs/<name>")
+    a = p.parse_args(argv)
+    base = TrainConfig(env=a.env)
+    if a.steps is not None:
+        base = dataclasses.replace(base, total_env_steps=a.steps)
+    try:
+        populations = load_sweep(a.sweep, base)
+        needs = [check_fits(pop) for pop in populations]
+    except (ValueError, MemoryError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    root = Path("runs") / (a.name or f"{a.env}-{Path(a.sweep).stem}-{stamp}")
+    for pop, need in zip(populations, needs, strict=True):
+        run_dir = root / f"c{pop.config.manager_period}" if len(populations) > 1 else root
+        print(f"{len(pop.labels)} members: {', '.join(pop.labels)}; estimated device memory "
+              f"{need['total'] / 2**30:.2f} GiB")
+        trainer_summary(pop.config, len(pop.labels), run_dir)
+        run_population(pop.config, pop.hypers, pop.seeds, pop.labels, run_dir=run_dir,
+                       resume=a.resume)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

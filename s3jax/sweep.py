@@ -1,0 +1,139 @@
+"""Populations: algorithms x seeds x traced hyperparameters in one compiled program.
+
+A sweep file (YAML) names the members::
+
+    algos: [hiro, hrac, s3]        # each a Hyper preset (they differ by coefficients)
+    seeds: [0, 1, 2, 3, 4]
+    hyper:                         # Hyper fields; a list is swept (cartesian product)
+      beta: [0.05, 0.1]
+    config:                        # TrainConfig fields; static, so one value each
+      num_envs: 256
+
+Every member is one (algo, hyper combination, seed); its label is
+``<algo>[-<field><value>...]-s<seed>``. Structural settings cannot vary inside one
+program and are refused, except ``manager_period`` (c): a list of c values runs one
+compiled program per value, one after another, each in ``<run_dir>/c<value>``.
+Before compiling, the device memory the population needs is estimated and a sweep
+that cannot fit is refused, saying by how much.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import yaml
+
+from s3jax.config import ALGORITHMS, Hyper, TrainConfig, algorithm_hyper, stack_hypers
+
+SWEEP_KEYS = ("algos", "seeds", "hyper", "config")
+
+
+@dataclasses.dataclass(frozen=True)
+class Population:
+    config: TrainConfig
+    hypers: list[Hyper]
+    seeds: list[int]
+    labels: list[str]
+
+
+def _fmt(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def parse_sweep(spec: dict, base: TrainConfig) -> list[Population]:
+    """Members of a sweep; one :class:`Population` per manager period c."""
+    unknown = set(spec) - set(SWEEP_KEYS)
+    if unknown:
+        raise ValueError(f"unknown sweep key(s) {sorted(unknown)}; valid: {SWEEP_KEYS}")
+    algos = list(spec.get("algos", [base.algo]))
+    for a in algos:
+        if a not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {a!r}; valid: {ALGORITHMS}")
+    seeds = [int(s) for s in spec.get("seeds", [base.seed])]
+    hyper_spec = dict(spec.get("hyper") or {})
+    valid_hyper = {f.name for f in dataclasses.fields(Hyper)}
+    bad = set(hyper_spec) - valid_hyper
+    if bad:
+        raise ValueError(f"unknown hyperparameter(s) {sorted(bad)}; valid: {sorted(valid_hyper)}")
+    config_spec = dict(spec.get("config") or {})
+    valid_config = {f.name for f in dataclasses.fields(TrainConfig)}
+    bad = set(config_spec) - valid_config
+    if bad:
+        raise ValueError(f"unknown config field(s) {sorted(bad)}; valid: {sorted(valid_config)}")
+    periods = config_spec.pop("manager_period", base.manager_period)
+    periods = list(periods) if isinstance(periods, list) else [periods]
+    for name, value in config_spec.items():
+        if isinstance(value, list) and name not in ("hidden", "mdn_hidden"):
+            raise ValueError(
+                f"structural setting {name!r} cannot vary within one compiled sweep "
+                f"(got {value}); run one sweep per value"
+            )
+        if name in ("hidden", "mdn_hidden"):
+            config_spec[name] = tuple(value)
+    swept = {k: v for k, v in hyper_spec.items() if isinstance(v, list)}
+    fixed = {k: v for k, v in hyper_spec.items() if not isinstance(v, list)}
+    grid = [dict(zip(swept, combo, strict=True)) for combo in itertools.product(*swept.values())]
+    populations = []
+    for c in periods:
+        config = dataclasses.replace(base, **config_spec, manager_period=int(c))
+        hypers, member_seeds, labels = [], [], []
+        for algo in algos:
+            for combo in grid:
+                tag = "".join(f"-{k}{_fmt(v)}" for k, v in combo.items())
+                for seed in seeds:
+                    hypers.append(algorithm_hyper(algo, **fixed, **combo))
+                    member_seeds.append(seed)
+                    labels.append(f"{algo}{tag}-s{seed}")
+        populations.append(Population(config, hypers, member_seeds, labels))
+    return populations
+
+
+def load_sweep(path: str | Path, base: TrainConfig) -> list[Population]:
+    spec = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(spec, dict):
+        raise ValueError(f"{path}: a sweep file is a mapping with keys {SWEEP_KEYS}")
+    return parse_sweep(spec, base)
+
+
+def estimate_bytes(population: Population) -> dict[str, int]:
+    """Device bytes the population needs: train state (buffers included) and env states.
+
+    Training state is exact (``jax.eval_shape``; held twice around a donated epoch is
+    avoided, once for the carry inside the scan); environment and rollout memory is
+    estimated as 4 copies of the batched env state (the scan carry, c-step outputs,
+    evaluation), which over-counts rather than under-counts.
+    """
+    from s3jax.train import make_train
+
+    trainer = make_train(population.config)
+    hyper = stack_hypers(population.hypers)
+    keys = jnp.stack([jax.random.PRNGKey(s) for s in population.seeds])
+    state = jax.eval_shape(trainer.init_population, keys, hyper)
+    state_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state))
+    n = len(population.seeds) * population.config.num_envs
+    env_state = jax.eval_shape(jax.vmap(trainer.env.reset), jax.random.split(keys[0], n))
+    env_bytes = 4 * sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(env_state))
+    return {"state": state_bytes, "env": env_bytes, "total": state_bytes + env_bytes}
+
+
+def check_fits(population: Population, device=None) -> dict[str, int]:
+    """Refuse a population whose estimate exceeds the device's memory limit."""
+    need = estimate_bytes(population)
+    device = device or jax.devices()[0]
+    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
+    limit = (stats or {}).get("bytes_limit")
+    if limit is not None and need["total"] > limit:
+        gib = 2**30
+        raise MemoryError(
+            f"population of {len(population.labels)} members needs about "
+            f"{need['total'] / gib:.1f} GiB (state {need['state'] / gib:.1f}, envs "
+            f"{need['env'] / gib:.1f}) but {device.device_kind} has {limit / gib:.1f} GiB: "
+            f"{(need['total'] - limit) / gib:.1f} GiB too much; use fewer members, "
+            f"smaller buffers or fewer num_envs"
+        )
+    return need

@@ -1,0 +1,58 @@
+"""Sweep files: members, labels, refusals of what one program cannot batch."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from s3jax.config import TrainConfig
+from s3jax.sweep import Population, check_fits, estimate_bytes, parse_sweep
+
+BASE = TrainConfig(env="pointmaze", num_envs=4, manager_period=5, worker_buffer_size=1000,
+                   manager_buffer_size=100, batch_size=16, hidden=(8,), mdn_hidden=(8,),
+                   total_env_steps=1000, adjacency_batch=16)
+
+
+def test_members_are_the_product_of_algos_hypers_and_seeds():
+    [pop] = parse_sweep({"algos": ["hrac", "s3"], "seeds": [0, 1],
+                         "hyper": {"beta": [0.1, 1.0], "tau": 0.01}}, BASE)
+    assert len(pop.labels) == 8
+    assert pop.labels[0] == "hrac-beta0.1-s0" and pop.labels[-1] == "s3-beta1-s1"
+    s3 = [h for h, lab in zip(pop.hypers, pop.labels, strict=True) if lab.startswith("s3-beta1")]
+    assert all(h.beta == 1.0 and h.tau == 0.01 and h.adjacency_coef == 20.0 for h in s3)
+    hrac = [h for h, lab in zip(pop.hypers, pop.labels, strict=True) if lab.startswith("hrac")]
+    # the sweep's beta overrides the preset's 0 for HRAC members too: labels say so
+    assert {h.beta for h in hrac} == {0.1, 1.0}
+
+
+def test_structural_settings_cannot_vary_but_c_splits_programs():
+    with pytest.raises(ValueError, match="structural setting 'num_envs'"):
+        parse_sweep({"config": {"num_envs": [4, 8]}}, BASE)
+    pops = parse_sweep({"config": {"manager_period": [5, 10]}}, BASE)
+    assert [p.config.manager_period for p in pops] == [5, 10]
+    with pytest.raises(ValueError, match="unknown hyperparameter"):
+        parse_sweep({"hyper": {"betta": [1]}}, BASE)
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        parse_sweep({"algos": ["sac"]}, BASE)
+    with pytest.raises(ValueError, match="unknown sweep key"):
+        parse_sweep({"seed": [1]}, BASE)
+
+
+class _TinyDevice:
+    device_kind = "tiny test device"
+
+    def memory_stats(self):
+        return {"bytes_limit": 1000}
+
+
+def test_memory_estimate_scales_with_members_and_refuses_what_cannot_fit():
+    [one] = parse_sweep({"seeds": [0]}, BASE)
+    [three] = parse_sweep({"seeds": [0, 1, 2]}, BASE)
+    a, b = estimate_bytes(one), estimate_bytes(three)
+    assert b["state"] == 3 * a["state"] and a["state"] > 0
+    big = Population(dataclasses.replace(BASE, worker_buffer_size=4000), one.hypers,
+                     one.seeds, one.labels)
+    assert estimate_bytes(big)["state"] > a["state"]
+    with pytest.raises(MemoryError, match="GiB too much"):
+        check_fits(three, device=_TinyDevice())
