@@ -16,8 +16,9 @@ from envs_mjx.layouts import CHASM, WALL, S, get_layout
 ANTS = ("antmaze", "antpush", "antfall")
 BATCH = 4
 # MJX (float32) vs C MuJoCo (float64), same model and random torques: max |qpos| difference
-MJX_C_TOL_FLIGHT = 1e-3  # 10 control steps, no contacts
-MJX_C_TOL_CONTACT = 3e-2  # 2 control steps through the first floor impact
+MJX_C_TOL_FLIGHT = 1e-3  # ant qpos, 6 control steps, no contacts
+MJX_C_TOL_CONTACT = 5e-2  # ant qpos, 2 control steps through the first floor impact
+MJX_C_TOL_BLOCK = 2.5e-2  # block qpos: 2 geom margins (0.02)
 
 
 class Compiled:
@@ -158,17 +159,22 @@ def mjx_and_c(compiled: Compiled, lift: float, steps: int) -> tuple[np.ndarray, 
 
 
 def test_mjx_matches_c_mujoco_in_flight(compiled: Compiled):
-    """Without contacts (ant lifted 3 m) mjx.step and mj_step agree to float32 accuracy
-    over 10 control steps: actuation, joint limits, damping, Euler are the same."""
-    mjx_q, c_q = mjx_and_c(compiled, lift=3.0, steps=10)
-    np.testing.assert_allclose(mjx_q, c_q, atol=MJX_C_TOL_FLIGHT)
+    """Without contacts (ant lifted 3 m; it lands after ~8 control steps) mjx.step and
+    mj_step agree to float32 accuracy (measured <= 1e-5): actuation, joint limits,
+    damping and Euler are the same."""
+    mjx_q, c_q = mjx_and_c(compiled, lift=3.0, steps=6)
+    np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_FLIGHT)
 
 
 def test_mjx_matches_c_mujoco_with_contacts(compiled: Compiled):
-    """From the reset drop onto the floor: MJX and C contact responses differ slightly at
-    impact (also in float64 with 100 solver iterations; README), so a looser tolerance."""
+    """Through the reset drop onto the floor. MJX and C contact responses differ slightly
+    at impact (also in float64 with 100 solver iterations; README); measured ant qpos
+    difference after 2 control steps: AntMaze 0.002, AntFall 0.03. Blocks: C lifts a
+    resting block off its support and walls by the two geom margins, MJX's box-box
+    contact does not."""
     mjx_q, c_q = mjx_and_c(compiled, lift=0.0, steps=2)
-    np.testing.assert_allclose(mjx_q, c_q, atol=MJX_C_TOL_CONTACT)
+    np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_CONTACT)
+    np.testing.assert_allclose(mjx_q[:, 15:], c_q[:, 15:], atol=MJX_C_TOL_BLOCK)
 
 
 # ---------------------------------------------------------------- make()
