@@ -25,6 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=None, help="env steps per member")
     p.add_argument("--name", default=None, help="run directory name under runs/")
     p.add_argument("--resume", action="store_true", help="continue runs/<name>")
+    p.add_argument("--checkpoint-every", type=int, default=1, help="epochs between saves")
     a = p.parse_args(argv)
     base = TrainConfig(env=a.env)
     if a.steps is not None:
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{need['total'] / 2**30:.2f} GiB")
         trainer_summary(pop.config, len(pop.labels), run_dir)
         run_population(pop.config, pop.hypers, pop.seeds, pop.labels, run_dir=run_dir,
-                       resume=a.resume)
+                       resume=a.resume, checkpoint_every=a.checkpoint_every)
     return 0
 
 
