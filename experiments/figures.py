@@ -1,0 +1,80 @@
+"""Write the paper's figures (SPEC 5) for run directories as PNG; no Jupyter, no training.
+
+    python experiments/figures.py runs/antmaze-s3 runs/antmaze-hrac [--out docs/figures]
+
+(``make figures RUN=runs/<name>``.) Writes, under ``--out``:
+
+* ``fig3_learning_curves.png``: every run's members, one panel per task.
+* ``fig4_steps_to_finish_vs_c.png``: steps to finish against each run's manager period c.
+* ``fig5_landing_states_<run>_<label>.png`` per run: its first S3 member (``--member``
+  to choose), at its saved checkpoints (``--epochs`` to choose).
+* ``fig6_subgoal_trajectories_<task>.png`` per task: the first member of each algorithm
+  over all runs of that task.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+from s3jax import figures  # noqa: E402
+
+
+def main(argv: list[str] | None = None) -> list[Path]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run directories (runs/<name>)")
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"))
+    parser.add_argument("--member", default=None,
+                        help="Fig. 5 member (index or label); default: the first S3 member")
+    parser.add_argument("--epochs", type=int, nargs="*", default=None,
+                        help="Fig. 5 checkpoint epochs; default: the saved ones")
+    parser.add_argument("--n", type=int, default=50, help="Fig. 6 evaluation runs per panel")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation key")
+    parser.add_argument("--dpi", type=int, default=130)
+    args = parser.parse_args(argv)
+    for run in args.runs:
+        if not (run / "config.json").exists():
+            parser.error(f"{run} is not a run directory (no config.json)")
+    member = args.member
+    if member is not None and member.isdigit():
+        member = int(member)
+    args.out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def save(fig, name: str) -> None:
+        path = args.out / name
+        fig.savefig(path, dpi=args.dpi)
+        written.append(path)
+        print(f"wrote {path}", flush=True)
+
+    t0 = time.time()
+    save(figures.learning_curves(args.runs), "fig3_learning_curves.png")
+    save(figures.steps_to_finish_vs_c(args.runs), "fig4_steps_to_finish_vs_c.png")
+    by_env = defaultdict(list)
+    for run in args.runs:
+        by_env[figures.read_config(run)["config"]["env"]].append(run)
+        if not figures.checkpoint_epochs(run):
+            print(f"skip Fig. 5/6 for {run}: no checkpoints", file=sys.stderr)
+            continue
+        m = figures.default_member(run) if member is None else member
+        fig = figures.landing_states(run, member=m, epochs=args.epochs, key=args.seed)
+        label = next(iter(fig.s3jax_data.values()))["label"]
+        save(fig, f"fig5_landing_states_{run.resolve().name}_{label}.png")
+    for env, runs in sorted(by_env.items()):
+        runs = [r for r in runs if figures.checkpoint_epochs(r)]
+        if runs:
+            save(figures.subgoal_trajectories(runs, n=args.n, key=args.seed),
+                 f"fig6_subgoal_trajectories_{env}.png")
+    print(f"{len(written)} figures in {time.time() - t0:.0f}s", flush=True)
+    return written
+
+
+if __name__ == "__main__":
+    main()
