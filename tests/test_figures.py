@@ -1,0 +1,296 @@
+"""The paper's figures from a real (tiny) run directory: data drawn, CLI, notebooks.
+
+One module-scoped PointMaze population (S3 and HRAC x 2 seeds, 3 epochs, every epoch
+evaluated and checkpointed) is trained once; every figure is then computed from its
+``metrics.csv`` and orbax checkpoints only, and checked against numbers recomputed here
+by hand from the same files.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+from collections import defaultdict
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+from matplotlib.collections import PathCollection, PolyCollection
+from matplotlib.patches import Ellipse
+from test_train import TINY  # the shared tiny config
+
+import s3jax
+from s3jax import coarse_dynamics as cd
+from s3jax import figures
+from s3jax.config import algorithm_hyper
+from s3jax.run import run_population
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "experiments" / "notebooks").glob("*.ipynb"))
+LABELS = ["s3-s0", "s3-s1", "hrac-s0", "hrac-s1"]
+EPOCHS = 3
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    config = dataclasses.replace(TINY, total_env_steps=EPOCHS * 50 * 8)
+    hypers = [algorithm_hyper(label.split("-")[0]) for label in LABELS]
+    path = tmp_path_factory.mktemp("figures") / "run"
+    run_population(config, hypers, [0, 1, 0, 1], LABELS, run_dir=path, quiet=True,
+                   tensorboard=False, save_buffers=False)
+    return path
+
+
+def _execute_notebook(path: Path, run_dir: Path, cwd: Path):
+    """Run a notebook on the venv's python3 kernel with S3JAX_RUN set; the executed nb."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(path, as_version=4)
+    env = {**os.environ, "S3JAX_RUN": str(run_dir), "S3JAX_EPISODES": "8"}
+    # kernel "python3": jupyter_client starts it with this interpreter (the venv's)
+    NotebookClient(nb, kernel_name="python3", timeout=300,
+                   resources={"metadata": {"path": str(cwd)}}).execute(env=env)
+    return nb
+
+
+@pytest.fixture(scope="module", autouse=True)
+def background(run_dir, tmp_path_factory):
+    """The CLI and the notebooks run in other processes: start them beside the in-process
+    tests (the 2 CPU cores would otherwise idle one), collect them in their own tests."""
+    out = tmp_path_factory.mktemp("cli")
+    log = open(out.parent / "cli.log", "w+")  # noqa: SIM115
+    cli = subprocess.Popen(
+        [sys.executable, str(ROOT / "experiments" / "figures.py"), str(run_dir), "--out",
+         str(out / "figs"), "--n", "8", "--dpi", "60"],
+        stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
+    )
+    pool = ThreadPoolExecutor(max_workers=1)
+    cwd = tmp_path_factory.mktemp("nb")
+    notebooks = {p.name: pool.submit(_execute_notebook, p, run_dir, cwd) for p in NOTEBOOKS}
+    yield {"cli": cli, "cli_log": log, "cli_out": out / "figs", "notebooks": notebooks}
+    pool.shutdown(wait=True, cancel_futures=True)
+    if cli.poll() is None:
+        cli.kill()
+        cli.wait()
+    log.close()
+
+
+def _csv_rows(path: Path) -> list[dict]:
+    with open(path / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _hand_stats(rows, metric, x="env_steps"):
+    """{algo: {x: (mean, sem)}} with statistics.stdev, independent of figures.mean_sem."""
+    groups = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r[metric] != "":
+            groups[r["label"].rsplit("-s", 1)[0]][float(r[x])].append(float(r[metric]))
+    out = {}
+    for algo, by_x in groups.items():
+        out[algo] = {
+            k: (statistics.fmean(v), statistics.stdev(v) / math.sqrt(len(v)) if len(v) > 1
+                else 0.0)
+            for k, v in by_x.items()
+        }
+    return out
+
+
+def test_learning_curves_mean_and_sem(run_dir):
+    metric = "eval/success_any"
+    fig = figures.learning_curves([run_dir], metric=metric)
+    (ax,) = fig.axes
+    hand = _hand_stats(_csv_rows(run_dir), metric)
+    assert sorted(hand) == ["hrac", "s3"]
+    lines = {ln.get_gid(): ln for ln in ax.get_lines()}
+    assert sorted(lines) == ["curve:hrac", "curve:s3"]  # one line per algorithm
+    bands = {c.get_gid(): c for c in ax.collections if isinstance(c, PolyCollection)}
+    for algo, by_x in hand.items():
+        xs = sorted(by_x)
+        assert len(xs) == EPOCHS
+        mean = np.array([by_x[x][0] for x in xs])
+        sem = np.array([by_x[x][1] for x in xs])
+        np.testing.assert_allclose(lines[f"curve:{algo}"].get_xdata(), xs)
+        np.testing.assert_allclose(lines[f"curve:{algo}"].get_ydata(), mean, atol=1e-12)
+        stats = fig.s3jax_data[("pointmaze", algo)]
+        np.testing.assert_allclose(stats["sem"], sem, atol=1e-12)
+        assert list(stats["n"]) == [2] * EPOCHS
+        verts = bands[f"sem:{algo}"].get_paths()[0].vertices
+        for x, m, s in zip(xs, mean, sem, strict=True):  # the band spans mean +- SEM
+            for y in (m - s, m + s):
+                assert np.any(np.all(np.isclose(verts, [x, y], atol=1e-9), axis=1)), (x, y)
+    # a metric that is only ever logged where evaluation ran still plots
+    fig = figures.learning_curves([run_dir], metric="eval/steps_to_finish")
+    assert len(fig.axes[0].get_lines()) == 2
+
+
+def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
+    """A second run directory with c = 10 (same logs, shifted values) adds a point per line."""
+    other = tmp_path / "c10"
+    other.mkdir()
+    record = json.loads((run_dir / "config.json").read_text())
+    record["config"]["manager_period"] = 10
+    (other / "config.json").write_text(json.dumps(record))
+    rows = _csv_rows(run_dir)
+    metric = "eval/steps_to_finish"
+    for i, r in enumerate(rows):
+        r[metric] = str(float(r[metric]) + 3.0 * (i % 3))
+    with open(other / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+    fig = figures.steps_to_finish_vs_c([run_dir, other])
+    (ax,) = fig.axes
+    final = {}  # (c, algo) -> per-seed value at the last epoch
+    for c, path in ((5, run_dir), (10, other)):
+        for r in _csv_rows(path):
+            if int(r["epoch"]) == EPOCHS - 1:
+                final.setdefault((c, r["label"].rsplit("-s", 1)[0]), []).append(float(r[metric]))
+    assert len(ax.containers) == 2  # one error-bar line per algorithm
+    for algo in ("s3", "hrac"):
+        stats = fig.s3jax_data[("pointmaze", algo)]
+        assert list(stats["c"]) == [5, 10]
+        for j, c in enumerate((5, 10)):
+            v = final[(c, algo)]
+            assert len(v) == 2
+            assert stats["mean"][j] == pytest.approx(statistics.fmean(v))
+            assert stats["sem"][j] == pytest.approx(statistics.stdev(v) / math.sqrt(2))
+    container = next(c for c in ax.containers if c.lines[0].get_gid() == "horizon:s3")
+    np.testing.assert_allclose(container.lines[0].get_ydata(),
+                               fig.s3jax_data[("pointmaze", "s3")]["mean"])
+    segs = container.lines[2][0].get_segments()  # vertical error bars: mean -+ SEM
+    s = fig.s3jax_data[("pointmaze", "s3")]
+    np.testing.assert_allclose([seg[:, 1] for seg in segs],
+                               np.stack([s["mean"] - s["sem"], s["mean"] + s["sem"]], 1))
+
+
+def test_rollout_replays_evaluate(run_dir):
+    """figures' rollout (which also keeps the full s_t for the MDN) = LoadedRun.evaluate."""
+    loaded = s3jax.load(run_dir, member=0)
+    key = jax.random.PRNGKey(3)
+    _, traj = loaded.evaluate(key)
+    mine = figures.eval_rollout(loaded, key)
+    for k in ("positions", "subgoal_starts", "subgoal_targets"):
+        np.testing.assert_allclose(mine[k], np.asarray(traj[k]), atol=1e-5)
+    np.testing.assert_allclose(mine["subgoal_obs"][..., :2], mine["subgoal_starts"])
+
+
+def _by_gid(ax, gid):
+    return [c for c in ax.collections if isinstance(c, PathCollection) and c.get_gid() == gid]
+
+
+def test_landing_states_draws_rollouts_and_mdn_moments(run_dir):
+    saved = figures.checkpoint_epochs(run_dir)
+    assert sorted(saved) == list(range(EPOCHS))  # keep=3 latest (best is one of them)
+    # defaults: the first S3 member, every saved checkpoint
+    fig = figures.landing_states(run_dir, key=5, n_ellipses=6)
+    assert len(fig.axes) == EPOCHS
+    assert {d["label"] for d in fig.s3jax_data.values()} == {"s3-s0"}
+    c = 5
+    for ax, ep in zip(fig.axes, range(EPOCHS), strict=True):
+        if ep == 1:
+            continue  # two checkpoints are enough to check against
+        loaded = s3jax.load(run_dir, member=0, epoch=ep)
+        assert loaded.epoch == ep
+        traj = figures.eval_rollout(loaded, jax.random.PRNGKey(5))  # = evaluate (above)
+        pos, starts = traj["positions"], traj["subgoal_starts"]
+        landing = (pos[:, c - 1::c] - starts).reshape(-1, 2)  # s_{t+c} - s_t
+        subgoal = (traj["subgoal_targets"] - starts).reshape(-1, 2)
+        (land_sc,), (goal_sc,) = _by_gid(ax, "landings"), _by_gid(ax, "subgoals")
+        np.testing.assert_allclose(land_sc.get_offsets(), landing, atol=1e-5)
+        np.testing.assert_allclose(goal_sc.get_offsets(), subgoal, atol=1e-5)
+        # ellipses: the MDN's mixture moments at the picked (s_t, g_t)
+        obs = traj["subgoal_obs"].reshape(len(landing), -1)
+        mean, cov = cd.predictive_moments(loaded.mdn(obs, subgoal))
+        mean, cov = np.asarray(mean), np.asarray(cov)
+        ellipses = [p for p in ax.patches if isinstance(p, Ellipse)]
+        pick = fig.s3jax_data[ep]["pick"]
+        assert len(ellipses) == len(pick) == 6
+        for e, i in zip(ellipses, pick, strict=True):
+            np.testing.assert_allclose(e.center, mean[i], rtol=1e-4, atol=1e-5)
+            # 2-sigma ellipse: area = pi * (2 sqrt(l1)) (2 sqrt(l2)) = 4 pi sqrt(det)
+            area = math.pi * e.width * e.height / 4
+            assert area == pytest.approx(4 * math.pi * math.sqrt(np.linalg.det(cov[i])),
+                                         rel=1e-3)
+        (mu_sc,) = _by_gid(ax, "mdn_mean")
+        np.testing.assert_allclose(mu_sc.get_offsets(), mean[pick], rtol=1e-4, atol=1e-5)
+        assert not any(p.get_gid() == "hazard" for p in ax.patches)  # AntPush only
+    fig = figures.landing_states(run_dir, member="hrac-s1", epochs=[1], n_ellipses=2)
+    assert [d["label"] for d in fig.s3jax_data.values()] == ["hrac-s1"]
+    with pytest.raises(ValueError, match="not saved"):
+        figures.landing_states(run_dir, epochs=[99])
+
+
+def test_hazard_wedge():
+    d = np.array([[0.0, 1.0], [1.0, 0.0], [-1.0, 2.0], [0.0, -1.0], [2.0, 1.0]])
+    np.testing.assert_array_equal(figures.in_hazard(d), [True, False, True, False, False])
+
+
+def test_subgoal_trajectories_s3_beside_hrac(run_dir):
+    n = 10  # more than one evaluation call (8 episodes each)
+    fig = figures.subgoal_trajectories([run_dir], n=n)
+    assert [d["label"] for d in fig.s3jax_data] == ["s3-s0", "hrac-s0"]  # S3 first
+    for ax, d in zip(fig.axes, fig.s3jax_data, strict=True):
+        lines = [ln for ln in ax.get_lines() if ln.get_gid() == "subgoal_trajectory"]
+        assert len(lines) == n
+        np.testing.assert_allclose(np.stack([ln.get_xydata() for ln in lines]),
+                                   d["subgoal_targets"][..., :2])
+        assert d["subgoal_targets"].shape == (n, 50 // 5, 2)
+    # explicit members, in any order: S3 still drawn first
+    fig = figures.subgoal_trajectories([(run_dir, "hrac-s1"), (run_dir, 1)], n=3)
+    assert [d["label"] for d in fig.s3jax_data] == ["s3-s1", "hrac-s1"]
+    loaded = s3jax.load(run_dir, member="s3-s1")
+    first = figures.eval_rollout(loaded, jax.random.fold_in(jax.random.PRNGKey(0), 0))
+    np.testing.assert_allclose(fig.s3jax_data[0]["subgoal_targets"],
+                               first["subgoal_targets"][:3])
+
+
+def test_cli_writes_pngs(background):
+    cli, log, out = background["cli"], background["cli_log"], background["cli_out"]
+    rc = cli.wait(timeout=300)
+    log.seek(0)
+    assert rc == 0, log.read()[-3000:]
+    expected = ["fig3_learning_curves.png", "fig4_steps_to_finish_vs_c.png",
+                "fig5_landing_states_run_s3-s0.png", "fig6_subgoal_trajectories_pointmaze.png"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(expected)
+    for name in expected:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_notebooks_are_generated_and_clean():
+    """Committed notebooks = the generator's output: outputs empty, no drift."""
+    sys.path.insert(0, str(ROOT / "experiments" / "notebooks"))
+    try:
+        import make_notebooks
+    finally:
+        sys.path.pop(0)
+    import nbformat
+
+    assert [p.name for p in NOTEBOOKS] == sorted(make_notebooks.NOTEBOOKS)
+    for path in NOTEBOOKS:
+        nb = nbformat.read(path, as_version=4)
+        for cell in nb.cells:
+            if cell.cell_type == "code":
+                assert cell.outputs == [] and cell.execution_count is None, path.name
+        assert make_notebooks.build(path.name) == nbformat.read(path, as_version=4), (
+            f"{path.name} differs from make_notebooks.py; regenerate it")
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_executes(path, background):
+    """Every cell runs (nbclient raises CellExecutionError otherwise) and a figure shows."""
+    nb = background["notebooks"][path.name].result(timeout=600)
+    outputs = [o for c in nb.cells for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    assert any(o.output_type in ("display_data", "execute_result") and "image/png" in o.data
+               for o in outputs)
