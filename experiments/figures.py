@@ -55,8 +55,12 @@ def main(argv: list[str] | None = None) -> list[Path]:
         print(f"wrote {path}", flush=True)
 
     t0 = time.time()
-    save(figures.learning_curves(args.runs), "fig3_learning_curves.png")
-    save(figures.steps_to_finish_vs_c(args.runs), "fig4_steps_to_finish_vs_c.png")
+    logged = [r for r in args.runs if (r / "metrics.csv").exists()]
+    for run in sorted(set(args.runs) - set(logged)):
+        print(f"skip Fig. 3/4 for {run}: no metrics.csv", file=sys.stderr)
+    if logged:
+        save(figures.learning_curves(logged), "fig3_learning_curves.png")
+        save(figures.steps_to_finish_vs_c(logged), "fig4_steps_to_finish_vs_c.png")
     by_env = defaultdict(list)
     for run in args.runs:
         by_env[figures.read_config(run)["config"]["env"]].append(run)

@@ -269,6 +269,7 @@ def steps_to_finish_vs_c(run_dirs: Iterable[str | Path], last: int = 1) -> Figur
                         color=_colour(algo, seen), gid=f"horizon:{algo}",
                         label=f"{algo} (seeds per c: {', '.join(map(str, s['n']))})")
         ax.set_xscale("log")
+        ax.set_xlim(min(cs) / 1.5, max(cs) * 1.5)
         ax.set_xticks(sorted(cs), [str(c) for c in sorted(cs)])
         ax.minorticks_off()
         ax.set_xlabel("manager period c")
