@@ -63,6 +63,9 @@ def check_compatible(saved: dict, current: dict) -> None:
         diffs.append("population hyperparameters differ")
     if a["labels"] != b["labels"]:
         diffs.append(f"members: saved {a['labels']} vs now {b['labels']}")
+    for key in ("seeds", "save_buffers"):  # absent in records of older runs
+        if key in a and key in b and a[key] != b[key]:
+            diffs.append(f"{key}: saved {a[key]!r} vs now {b[key]!r}")
     if diffs:
         raise ValueError(
             "checkpoint was written by a different configuration; refusing to resume:\n  "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Callable
 from pathlib import Path
 
@@ -49,13 +50,27 @@ def load(path: str | Path, member: int | str = 0, epoch: int | None = None,
 
     path = Path(path)
     config, hypers, labels = config_from_record(read_record(path))
-    index = labels.index(member) if isinstance(member, str) else int(member)
+    if isinstance(member, str):
+        index = labels.index(member) if member in labels else -1
+    elif isinstance(member, numbers.Integral) and not isinstance(member, bool):
+        index = int(member)
+    else:
+        index = -1
     if not 0 <= index < len(labels):
-        raise ValueError(f"member {member!r} not in this run; members: {labels}")
+        raise ValueError(
+            f"member {member!r} not in this run; members (index: label): "
+            + ", ".join(f"{i}: {lab}" for i, lab in enumerate(labels))
+        )
     trainer = make_train(config)
     hyper = stack_hypers(hypers)
     keys = jnp.stack([jax.random.PRNGKey(0)] * len(labels))
-    template = jax.eval_shape(trainer.init_population, keys, hyper)
+    # Restore onto this process's first device, whatever mesh the run was saved from
+    # (a checkpoint written by a multi-device run then loads on one device).
+    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    template = jax.tree.map(
+        lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=device),
+        jax.eval_shape(trainer.init_population, keys, hyper),
+    )
     ckpt = RunCheckpointer(path, save_buffers=_has_buffers(path))
     epoch, state = ckpt.restore(template, epoch=epoch, best=best)
     ckpt.close()

@@ -48,6 +48,18 @@ def _first_nonfinite(metrics: dict[str, np.ndarray]) -> str | None:
     return None
 
 
+def _truncate_metrics(path: Path, start_epoch: int) -> None:
+    """Keep the header and the rows of epochs before ``start_epoch``."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    if not lines:
+        return
+    kept = [line for line in lines[1:]
+            if line.strip() and int(line.split(",", 1)[0]) < start_epoch]
+    path.write_text("".join(lines[:1] + kept))
+
+
 def run_population(
     config: TrainConfig,
     hypers: list[Hyper],
@@ -70,27 +82,35 @@ def run_population(
         )
     for h in hypers:
         h.validate()
+    record = config_record(config, hypers, labels)
+    record["seeds"] = [int(s) for s in seeds]
+    record["save_buffers"] = save_buffers
+    if run_dir is not None and resume:
+        # Refuse an incompatible resume before anything is traced or compiled.
+        check_compatible(read_record(run_dir), record)
     trainer = make_train(config)
     hyper = stack_hypers(hypers)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
     hyper, keys = shard_population((hyper, keys))
-    state = trainer.init_population(keys, hyper)
+    # Shard the state explicitly: leaves that do not depend on the keys (the zeroed
+    # replay buffers) would otherwise come out of jit replicated on every device.
+    state = shard_population(trainer.init_population(keys, hyper))
 
-    record = config_record(config, hypers, labels)
-    record["save_buffers"] = save_buffers
     start_epoch = 0
     ckpt = None
     if run_dir is not None:
         run_dir = Path(run_dir)
-        if resume:
-            check_compatible(read_record(run_dir), record)
         ckpt = RunCheckpointer(run_dir, keep=keep_checkpoints, save_buffers=save_buffers)
         if resume:
             last = ckpt.latest_epoch()
             if last is None:
+                ckpt.close()
                 raise FileNotFoundError(f"nothing to resume under {run_dir}/checkpoints")
             _, state = ckpt.restore(state, last)
             start_epoch = last + 1
+            # Epochs after the checkpoint (logged, then killed before or during their
+            # save) are trained again: drop their rows so metrics.csv has each once.
+            _truncate_metrics(run_dir / "metrics.csv", start_epoch)
         write_run_files(run_dir, record, trainer.env)
     logger = (
         RunLogger(run_dir, labels, config.total_env_steps, tensorboard=tensorboard,
@@ -119,6 +139,8 @@ def run_population(
         if bad is not None:
             if logger:
                 logger.close()
+            if ckpt:
+                ckpt.close()
             raise NonFiniteError(
                 f"non-finite value in {bad!r} at epoch {epoch}; stopping. The last good "
                 f"checkpoint is kept{' under ' + str(run_dir) if run_dir else ''}."
