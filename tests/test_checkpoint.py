@@ -1,0 +1,343 @@
+"""Checkpoints end to end through ``run_population`` (the path ``make train RESUME=`` takes).
+
+One configuration and one 2-member population (``tests/_subprocess_run.py``) serve
+every test; a persistent compilation cache in the module's temporary directory lets
+each further ``run_population`` call, and the subprocesses, reuse the first compile.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import importlib.util
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import jax
+import numpy as np
+import pytest
+
+import s3jax
+from s3jax.checkpoint import RunCheckpointer, read_record
+from s3jax.config import stack_hypers
+from s3jax.run import NonFiniteError, run_population
+from s3jax.sharding import shard_population
+
+HELPER = Path(__file__).with_name("_subprocess_run.py")
+_spec = importlib.util.spec_from_file_location("_subprocess_run", HELPER)
+helper = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(helper)
+CONFIG, HYPERS, SEEDS, LABELS = helper.CONFIG, helper.HYPERS, helper.SEEDS, helper.LABELS
+STEPS = helper.STEPS_PER_EPOCH
+EPOCHS = CONFIG.total_env_steps // STEPS  # 3
+
+
+# ----------------------------------------------------------------------------- helpers
+@pytest.fixture(scope="module", autouse=True)
+def compile_cache(tmp_path_factory):
+    """A persistent compilation cache for this module (and its subprocesses) only."""
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    path = tmp_path_factory.mktemp("jax_cache")
+    names = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
+             "jax_persistent_cache_min_entry_size_bytes")
+    old = {n: getattr(jax.config, n) for n in names}
+    for n, v in zip(names, (str(path), 0, 0), strict=True):
+        jax.config.update(n, v)
+    cc.reset_cache()
+    yield path
+    for n, v in old.items():
+        jax.config.update(n, v)
+    cc.reset_cache()
+
+
+def subprocess_env(cache: Path, devices: int | None = None) -> dict:
+    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(cache),
+               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
+               JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0", JAX_PLATFORMS="cpu")
+    if devices is not None:  # XLA flags are part of the cache key: only touch them here
+        flags = [f for f in env.get("XLA_FLAGS", "").split()
+                 if not f.startswith("--xla_force_host_platform_device_count")]
+        env["XLA_FLAGS"] = " ".join([*flags, f"--xla_force_host_platform_device_count={devices}"])
+    return env
+
+
+def train(run_dir: Path, config=CONFIG, hypers=HYPERS, seeds=SEEDS, labels=LABELS, **kw):
+    return run_population(config, hypers, seeds, labels, run_dir=run_dir, quiet=True,
+                          tensorboard=False, **kw)
+
+
+def snapshot(result) -> SimpleNamespace:
+    """Host copies of a run's final state (every leaf: agent, buffers, key, counters)."""
+    return SimpleNamespace(
+        result=result, run_dir=result.run_dir, state=helper.flat_leaves(result.state),
+        abstract=jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding),
+                              result.state),
+        history=result.history,
+    )
+
+
+def assert_same_state(got: dict, want: dict) -> None:
+    assert got.keys() == want.keys()
+    assert any(".agent" in k for k in want) and any("worker_buffer" in k for k in want)
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
+def assert_same_metrics(got: list[dict], want: list[dict]) -> None:
+    assert len(got) == len(want)
+    for g, w in zip(got, want, strict=True):
+        assert g.keys() == w.keys()
+        for k in w:
+            if k not in helper.TIMING:
+                np.testing.assert_array_equal(g[k], w[k], err_msg=k)
+
+
+def csv_rows(run_dir: Path) -> list[dict]:
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return [{k: v for k, v in row.items() if k not in helper.TIMING}
+                for row in csv.DictReader(f)]
+
+
+def copy_run(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst)
+    return dst
+
+
+# ----------------------------------------------------------------------------- runs
+@pytest.fixture(scope="module", autouse=True)
+def two_device_run(compile_cache, tmp_path_factory):
+    """The population on 2 forced host devices, in a subprocess started first: its
+    compile overlaps the in-process one. Yields a function waiting for its results."""
+    out = tmp_path_factory.mktemp("two_devices")
+    log = open(out / "log.txt", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, str(HELPER), "run", str(out / "run"), str(out / "out.npz")],
+        env=subprocess_env(compile_cache, devices=2), stdout=log, stderr=subprocess.STDOUT,
+    )
+
+    def wait():
+        rc = proc.wait(timeout=600)
+        log.flush()
+        assert rc == 0, (out / "log.txt").read_text()[-3000:]
+        return out / "run", dict(np.load(out / "out.npz"))
+
+    yield wait
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    log.close()
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    """The uninterrupted run: EPOCHS epochs, a checkpoint after each."""
+    return snapshot(train(tmp_path_factory.mktemp("full") / "run"))
+
+
+@pytest.fixture(scope="module")
+def stopped(full, tmp_path_factory):
+    """The same run stopped after its first epoch (checkpoint of epoch 0 on disk)."""
+    return snapshot(train(tmp_path_factory.mktemp("stopped") / "run", max_epochs=1))
+
+
+# ----------------------------------------------------------------------------- 1. exact resume
+def test_resume_is_bit_exact(full, stopped, tmp_path):
+    assert [int(h["env_steps"][0]) for h in full.history] == [STEPS * (e + 1) for e in range(EPOCHS)]
+    assert len(stopped.history) == 1
+    run_dir = copy_run(stopped.run_dir, tmp_path / "run")
+    resumed = train(run_dir, resume=True)
+    assert [int(h["env_steps"][0]) for h in resumed.history] == [STEPS * 2, STEPS * 3]
+    assert_same_state(helper.flat_leaves(resumed.state), full.state)
+    assert_same_metrics(resumed.history, full.history[1:])
+    assert_same_metrics(stopped.history, full.history[:1])
+    assert csv_rows(run_dir) == csv_rows(full.run_dir)
+    assert [r["epoch"] for r in csv_rows(run_dir)] == ["0", "0", "1", "1", "2", "2"]
+    # Not trivially equal: the run learned between the checkpoint and the end.
+    k = next(k for k in full.state if "worker" in k and "actor_params" in k)
+    assert not np.array_equal(stopped.state[k], full.state[k])
+
+
+# ----------------------------------------------------------------------------- 2. killed in a save
+def test_kill_during_save_keeps_previous_checkpoint(full, stopped, tmp_path, compile_cache):
+    """SIGKILL inside orbax's commit of epoch 1: epoch 0 stays the latest, and resumes."""
+    run_dir = copy_run(stopped.run_dir, tmp_path / "run")
+    marker = tmp_path / "in_commit"
+    with open(tmp_path / "log.txt", "w") as log:
+        proc = subprocess.Popen(
+            [sys.executable, str(HELPER), "hang-in-save", str(run_dir), str(marker)],
+            env=subprocess_env(compile_cache), stdout=log, stderr=subprocess.STDOUT,
+        )
+        deadline = time.time() + 240
+        while not marker.exists() and proc.poll() is None and time.time() < deadline:
+            time.sleep(0.2)
+        alive = proc.poll() is None
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert alive and marker.exists(), (tmp_path / "log.txt").read_text()[-3000:]
+    assert proc.returncode == -signal.SIGKILL
+
+    latest = run_dir / "checkpoints" / "latest"
+    leftovers = list(latest.glob("1.orbax-checkpoint-tmp*"))
+    assert leftovers and not (latest / "1").exists()  # epoch 1 written, never committed
+    # The killed process logged epoch 1 before saving it.
+    assert [r["epoch"] for r in csv_rows(run_dir)] == ["0", "0", "1", "1"]
+
+    ckpt = RunCheckpointer(run_dir)
+    assert ckpt.latest_epoch() == 0
+    epoch, state = ckpt.restore(stopped.abstract)
+    ckpt.close()
+    assert epoch == 0
+    assert_same_state(helper.flat_leaves(state), stopped.state)
+
+    # Resume, with a longer budget (allowed: total_env_steps is not part of the program),
+    # for the 2 epochs the uninterrupted run had left: the same numbers, bit for bit.
+    longer = dataclasses.replace(CONFIG, total_env_steps=(EPOCHS + 1) * STEPS)
+    resumed = train(run_dir, config=longer, resume=True, max_epochs=EPOCHS - 1)
+    assert [int(h["env_steps"][0]) for h in resumed.history] == [STEPS * 2, STEPS * 3]
+    assert_same_state(helper.flat_leaves(resumed.state), full.state)
+    assert_same_metrics(resumed.history, full.history[1:])
+    assert csv_rows(run_dir) == csv_rows(full.run_dir)  # epoch 1's row once, not twice
+    assert read_record(run_dir)["config"]["total_env_steps"] == (EPOCHS + 1) * STEPS
+    assert RunCheckpointer(run_dir).latest_epoch() == EPOCHS - 1
+
+
+# ----------------------------------------------------------------------------- 3. compatibility
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"config": dataclasses.replace(CONFIG, num_envs=4)}, "num_envs: saved 8 vs now 4"),
+        ({"config": dataclasses.replace(CONFIG, env="antmaze")},
+         "env: saved 'pointmaze' vs now 'antmaze'"),
+        ({"hypers": [HYPERS[0], dataclasses.replace(HYPERS[1], beta=0.5)]}, "hyperparameters"),
+        ({"seeds": [0, 2]}, r"seeds: saved \[0, 1\] vs now \[0, 2\]"),
+        ({"labels": ["a", "b"]}, "members"),
+        ({"save_buffers": False}, "save_buffers"),
+    ],
+)
+def test_resume_of_another_configuration_is_refused(stopped, change, message):
+    before = (stopped.run_dir / "config.json").read_bytes()
+    t0 = time.time()
+    with pytest.raises(ValueError, match="refusing to resume") as err:
+        train(stopped.run_dir, resume=True, **change)
+    assert err.match(message)
+    assert time.time() - t0 < 5  # refused before anything is built or compiled
+    assert (stopped.run_dir / "config.json").read_bytes() == before
+    assert RunCheckpointer(stopped.run_dir).latest_epoch() == 0
+
+
+# ----------------------------------------------------------------------------- 4. NaN / inf
+def test_divergence_stops_with_nonfinite_error(stopped, tmp_path):
+    """adjacency_lr 1e30 blows the embedding up when it is first trained (end of epoch 1)."""
+    run_dir = tmp_path / "run"
+    hypers = [HYPERS[0], dataclasses.replace(HYPERS[1], adjacency_lr=1e30)]
+    with pytest.raises(NonFiniteError, match=r"non-finite value in '([^']+)' at epoch 1") as err:
+        train(run_dir, hypers=hypers)
+    name = err.value.args[0].split("'")[1]
+    assert name.startswith("adjacency/") or name == "parameters", name
+    ckpt = RunCheckpointer(run_dir)
+    assert ckpt.latest_epoch() == 0
+    epoch, state = ckpt.restore(stopped.abstract)
+    ckpt.close()
+    assert epoch == 0
+    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(state.agent)
+               if np.issubdtype(x.dtype, np.floating))
+    loaded = s3jax.load(run_dir, member=1)
+    assert loaded.epoch == 0
+    leaves = jax.tree.leaves(loaded.state.agent)
+    assert all(np.all(np.isfinite(x)) for x in leaves if np.issubdtype(x.dtype, np.floating))
+    assert [r["epoch"] for r in csv_rows(run_dir)] == ["0", "0"]
+
+
+# ----------------------------------------------------------------------------- 5. s3jax.load
+def test_load_selects_members_by_index_and_label(full):
+    env = full.result.trainer.env
+    by_index = s3jax.load(full.run_dir, member=1)
+    by_label = s3jax.load(full.run_dir, member="hrac-s1")
+    first = s3jax.load(full.run_dir, member="s3-s0")
+    assert (by_index.label, by_index.epoch, by_index.hyper) == ("hrac-s1", EPOCHS - 1, HYPERS[1])
+    assert first.label == "s3-s0" and first.hyper == HYPERS[0]
+    obs = jax.random.normal(jax.random.PRNGKey(3), (5, env.observation_size))
+    goal = jax.random.normal(jax.random.PRNGKey(4), (5, env.goal_dims))
+    outputs = {}
+    for name, run in (("index", by_index), ("label", by_label), ("first", first)):
+        subgoal = run.manager(obs, goal)
+        action = run.worker(obs, subgoal)
+        mix = run.mdn(obs, subgoal)
+        assert subgoal.shape == (5, env.goal_dims)
+        assert action.shape == (5, env.action_size)
+        assert np.all(np.abs(np.asarray(action)) <= env.action_limit)
+        assert mix.means.shape == (5, CONFIG.mdn_components, env.goal_dims)
+        outputs[name] = [np.asarray(x) for x in (subgoal, action, *mix)]
+    for a, b in zip(outputs["index"], outputs["label"], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(outputs["index"][1], outputs["first"][1])
+    # The loaded member is the saved one: its parameters equal the run's final state.
+    for k, v in helper.flat_leaves(by_index.state.agent).items():
+        np.testing.assert_array_equal(v, full.state[".agent" + k][1], err_msg=k)
+
+
+@pytest.mark.parametrize("member", [2, -1, "s3-s9", 1.5, True])
+def test_load_rejects_a_bad_member(full, member):
+    with pytest.raises(ValueError, match=r"not in this run; members .*0: s3-s0, 1: hrac-s1"):
+        s3jax.load(full.run_dir, member=member)
+
+
+# ----------------------------------------------------------------------------- 6. sharding
+def test_two_device_population_matches_one_device(full, two_device_run):
+    """The 2 members sharded over 2 (forced host) devices give the 1-device numbers.
+
+    The 1-device reference is ``full``: the same population through the same
+    ``run_population`` in this (1-device) process.
+    """
+    assert jax.device_count() == 1
+    run_dir, two = two_device_run()
+    assert two["fact/device_count"] == 2
+    # Every leaf of the trained state is NamedSharding(mesh, P("member")), one member a device.
+    assert two["fact/state_leaves_sharded"] == two["fact/state_leaves"] == len(full.state)
+    for fact in ("two_sharded", "three_on_one_device", "extra_epoch_sharded",
+                 "extra_epoch_finite"):
+        assert two[f"fact/{fact}"], fact
+    assert two["fact/not_donated"] == 0  # the jitted epoch consumed the sharded state
+    # Integers (RNG keys, counters, buffer indices) match exactly: each member got its own
+    # key stream and data. Floats match to float32 roundoff, not bitwise: the 2-device
+    # program is compiled separately (one member per device instead of a batch of two),
+    # so matmuls round differently (~1e-7 relative in epoch 0); the closed learning loop
+    # (actions -> states -> buffers -> updates) then amplifies that to ~2e-4 relative
+    # by epoch 2. A member mix-up or a wrong key would differ at O(1).
+    pairs = {f"metric/{e}/{k}": v for e, h in enumerate(full.history) for k, v in h.items()
+             if k not in helper.TIMING}
+    pairs.update({"state" + k: v for k, v in full.state.items()})
+    worst = {}
+    for k, want in pairs.items():
+        got = two[k]
+        if not np.issubdtype(want.dtype, np.floating):
+            np.testing.assert_array_equal(got, want, err_msg=k)
+            continue
+        scale = np.maximum(np.abs(want), np.max(np.abs(want), initial=0) * 1e-3 + 1e-30)
+        worst[k] = float(np.max(np.abs(got.astype(np.float64) - want) / scale, initial=0))
+    first = {k: w for k, w in worst.items() if k.startswith("metric/0/")}
+    print(f"relative difference: epoch 0 metrics {max(first.values()):.2g}, "
+          f"all {max(worst.values()):.2g}; bitwise equal {sum(w == 0 for w in worst.values())}"
+          f" of {len(worst)} float arrays")
+    assert max(first.values()) <= 1e-6, sorted(first.items(), key=lambda kv: -kv[1])[:5]
+    assert max(worst.values()) <= 1e-3, sorted(worst.items(), key=lambda kv: -kv[1])[:5]
+    # On 1 device the donated epoch consumes its input too (state restored from disk).
+    ckpt = RunCheckpointer(full.run_dir)
+    _, state = ckpt.restore(full.abstract)
+    ckpt.close()
+    after, metrics = full.result.trainer.epoch_population(
+        state, shard_population(stack_hypers(HYPERS)), EPOCHS)
+    assert [jax.tree_util.keystr(p) for p, x in jax.tree_util.tree_leaves_with_path(state)
+            if not x.is_deleted()] == []
+    assert np.all(np.asarray(metrics["health/params_finite"]) == 1)
+    # A checkpoint written from 2 devices loads on this 1-device process.
+    loaded = s3jax.load(run_dir, member=1)
+    for k, v in helper.flat_leaves(loaded.state.agent).items():
+        np.testing.assert_array_equal(v, two["state.agent" + k][1], err_msg=k)
