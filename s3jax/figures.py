@@ -33,13 +33,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse, Polygon, Rectangle
 
 from s3jax import coarse_dynamics as cd
-from s3jax import hierarchy as hi
 
 ALGORITHM_ORDER = ("s3", "hrac", "hiro")
 COLOURS = {"s3": "tab:red", "hrac": "tab:blue", "hiro": "tab:green"}
@@ -288,58 +286,15 @@ _ROLLOUTS: dict[str, object] = {}
 
 
 def _rollout_fn(loaded):
-    """Jitted ``(agent, key) -> trajectory`` mirroring ``Trainer.evaluate``, plus full obs.
+    """Jitted ``(agent, key) -> trajectory`` of ``Trainer.evaluate`` (one compile per config).
 
-    ``Trainer.evaluate``'s trajectory holds only goal-dimension positions, but the MDN
-    needs the whole state s_t at each manager step; this replays the same deterministic
-    protocol (same resets from ``key``, same policies, same h) and also returns
-    ``subgoal_obs`` [E, T/c, obs] and the relative ``subgoals`` [E, T/c, gd]. The agent is
-    an argument, so checkpoints of one configuration share one compilation.
+    The agent is an argument, so checkpoints of one configuration share the compilation.
     """
     cache_key = repr(loaded.config)
-    if cache_key in _ROLLOUTS:
-        return _ROLLOUTS[cache_key]
-    trainer = loaded.trainer
-    env, config = trainer.env, trainer.config
-    c, e, gd = config.manager_period, config.num_eval_episodes, env.goal_dims
-    periods = env.episode_length // c
-    manager_nets, worker_nets = trainer.manager_nets, trainer.worker_nets
-
-    def rollout(agent, key):
-        states = jax.vmap(env.reset)(jax.random.split(key, e))
-        states = jax.vmap(env.with_goal, in_axes=(0, None))(states, env.eval_goal)
-
-        def manager(obs, goal):
-            return manager_nets.act(agent.manager.actor_params, hi.manager_observation(obs, goal))
-
-        def worker(obs, subgoal):
-            return worker_nets.act(agent.worker.actor_params, hi.worker_observation(obs, subgoal))
-
-        def period(env_state, _):
-            obs0 = env_state.obs
-            subgoal = jax.vmap(manager)(obs0, env_state.info["goal"])
-
-            def step(carry, _):
-                s, g = carry
-                s2 = jax.vmap(env.step)(s, jax.vmap(worker)(s.obs, g))
-                g2 = hi.subgoal_transition(s.obs[:, :gd], g, s2.obs[:, :gd])
-                return (s2, g2), s2.obs[:, :gd]
-
-            (env_state, _), pos = jax.lax.scan(step, (env_state, subgoal), None, length=c)
-            return env_state, (pos, obs0, subgoal)
-
-        _, (pos, obs0, subgoal) = jax.lax.scan(period, states, None, length=periods)
-        return {
-            "positions": jnp.swapaxes(pos.reshape(periods * c, e, gd), 0, 1),
-            "subgoal_starts": jnp.swapaxes(obs0[..., :gd], 0, 1),
-            "subgoal_targets": jnp.swapaxes(obs0[..., :gd] + subgoal, 0, 1),
-            "subgoal_obs": jnp.swapaxes(obs0, 0, 1),
-            "subgoals": jnp.swapaxes(subgoal, 0, 1),
-        }
-
-    fn = jax.jit(rollout)
-    _ROLLOUTS[cache_key] = fn
-    return fn
+    if cache_key not in _ROLLOUTS:
+        trainer = loaded.trainer
+        _ROLLOUTS[cache_key] = jax.jit(lambda agent, key: trainer.evaluate(agent, key, None)[1])
+    return _ROLLOUTS[cache_key]
 
 
 def eval_rollout(loaded, key) -> dict[str, np.ndarray]:

@@ -466,9 +466,11 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd])
 
             (env_state, _), (dist, pos) = jax.lax.scan(step, (env_state, subgoal), None, length=c)
-            return env_state, (dist, pos, obs0[:, :gd], obs0[:, :gd] + subgoal)
+            return env_state, (dist, pos, obs0, subgoal)
 
-        _, (dist, pos, starts, targets) = jax.lax.scan(period, states, None, length=periods)
+        _, (dist, pos, obs_m, subgoals) = jax.lax.scan(period, states, None, length=periods)
+        starts = obs_m[..., :gd]
+        targets = starts + subgoals
         dist = dist.reshape(T, e)
         success = dist < env.success_radius
         reached = jnp.any(success, axis=0)
@@ -483,6 +485,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             "positions": jnp.swapaxes(pos.reshape(T, e, gd), 0, 1),
             "subgoal_starts": jnp.swapaxes(starts, 0, 1),
             "subgoal_targets": jnp.swapaxes(targets, 0, 1),
+            "subgoal_obs": jnp.swapaxes(obs_m, 0, 1),  # full s_t at manager steps (MDN input)
+            "subgoals": jnp.swapaxes(subgoals, 0, 1),  # relative g_t
         }
         return metrics, trajectory
 
