@@ -9,7 +9,11 @@ ARGS    ?=
 SWEEP   ?=
 RUN     ?=
 
-.PHONY: install test test-slow lint train sweep bench bench-train render figures clean
+# The small default of the README's first command: S3 on AntPush, 20k steps on a CPU.
+DEMO_ARGS = --config.num-envs 8 --config.learning-starts 2000 --config.num-eval-episodes 8 \
+	--config.eval-every 5 --config.worker-updates-per-step 0.25
+
+.PHONY: demo install test test-slow lint train sweep bench bench-train render figures clean
 
 install: .venv/.installed  ## virtual environment with the pinned dependencies and the dev tools
 
@@ -27,6 +31,9 @@ test-slow: install  ## the long tests too
 
 lint:
 	$(PY) -m ruff check s3jax envs_mjx experiments tests
+
+demo: install  ## install, then train S3 on AntPush for 20k steps (CPU-sized)
+	$(PY) -m s3jax.cli --env antpush --algo s3 --steps 20000 $(DEMO_ARGS)
 
 train: install  ## make train ENV=antpush ALGO=s3 [STEPS=...] [SEEDS="0 1 2"] [RESUME=runs/<name>] [ARGS="--config.num-envs 64"]
 	$(PY) -m s3jax.cli --env $(ENV) --algo $(ALGO) --seeds $(SEEDS) \

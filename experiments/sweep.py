@@ -43,8 +43,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(pop.labels)} members: {', '.join(pop.labels)}; estimated device memory "
               f"{need['total'] / 2**30:.2f} GiB")
         trainer_summary(pop.config, len(pop.labels), run_dir)
-        run_population(pop.config, pop.hypers, pop.seeds, pop.labels, run_dir=run_dir,
-                       resume=a.resume, checkpoint_every=a.checkpoint_every)
+        try:
+            run_population(pop.config, pop.hypers, pop.seeds, pop.labels, run_dir=run_dir,
+                           resume=a.resume, checkpoint_every=a.checkpoint_every)
+        except (ValueError, FileExistsError, FileNotFoundError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     return 0
 
 

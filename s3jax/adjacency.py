@@ -94,15 +94,15 @@ class AdjacencyState(struct.PyTreeNode):
       visited: ``[n]`` bool, cells seen at least once.
       params: :class:`Embedding` parameters.
       opt_state: Adam state of the embedding.
-      num_states_seen: states recorded so far (maintained by the caller, which decides
-        when to retrain: SPEC retrains every 50k collected states).
+
+    When to retrain (SPEC: every 50k collected states) is decided by the training loop
+    from its step counters, so it stays a real branch inside a vmapped population.
     """
 
     matrix: jax.Array
     visited: jax.Array
     params: Params
     opt_state: optax.OptState
-    num_states_seen: jax.Array
 
 
 def init_adjacency(key: jax.Array, grid: AdjacencyGrid) -> AdjacencyState:
@@ -114,7 +114,6 @@ def init_adjacency(key: jax.Array, grid: AdjacencyGrid) -> AdjacencyState:
         visited=jnp.zeros((n,), bool),
         params=params,
         opt_state=_ADAM.init(params),
-        num_states_seen=jnp.int32(0),
     )
 
 

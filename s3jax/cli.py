@@ -88,11 +88,15 @@ def main(argv: list[str] | None = None) -> int:
     from s3jax.run import run_population
 
     trainer_summary(config, len(seeds), run_dir)
-    result = run_population(
-        config, hypers, seeds, labels, run_dir=run_dir, resume=resume,
-        checkpoint_every=args.checkpoint_every, keep_checkpoints=args.keep_checkpoints,
-        save_buffers=args.save_buffers,
-    )
+    try:
+        result = run_population(
+            config, hypers, seeds, labels, run_dir=run_dir, resume=resume,
+            checkpoint_every=args.checkpoint_every, keep_checkpoints=args.keep_checkpoints,
+            save_buffers=args.save_buffers,
+        )
+    except (ValueError, FileExistsError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     last = result.history[-1] if result.history else {}
     if "eval/success_any" in last:
         print(f"final eval success (any-step) per member: {last['eval/success_any']}")

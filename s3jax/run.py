@@ -88,6 +88,10 @@ def run_population(
     if run_dir is not None and resume:
         # Refuse an incompatible resume before anything is traced or compiled.
         check_compatible(read_record(run_dir), record)
+    elif run_dir is not None and (Path(run_dir) / "config.json").exists():
+        raise FileExistsError(
+            f"{run_dir} already holds a run: resume it (RESUME={run_dir}) or choose another name"
+        )
     trainer = make_train(config)
     hyper = stack_hypers(hypers)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
