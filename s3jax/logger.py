@@ -50,6 +50,8 @@ class RunLogger:
             self._fields = ["epoch", "member", "label", "steps_per_s", *names]
             with open(self._csv_path, "w", newline="") as f:
                 csv.writer(f).writerow(self._fields)
+        elif set(names) - set(self._fields):
+            self._extend_columns(sorted(set(names) - set(self._fields)))
         with open(self._csv_path, "a", newline="") as f:
             w = csv.writer(f)
             for i, label in enumerate(self.labels):
@@ -62,6 +64,19 @@ class RunLogger:
                 writer.add_scalar(k, float(np.asarray(metrics[k])[i]), step)
             writer.add_scalar("steps_per_s", steps_per_s, step)
         self._progress(step, metrics, steps_per_s)
+
+    def _extend_columns(self, new: list[str]) -> None:
+        """Add columns (e.g. evaluation metrics first logged at a later epoch).
+
+        Earlier rows get empty cells there; the file is rewritten once per new column set.
+        """
+        with open(self._csv_path, newline="") as f:
+            rows = list(csv.DictReader(f))
+        self._fields = [*self._fields, *new]
+        with open(self._csv_path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self._fields, restval="")
+            w.writeheader()
+            w.writerows(rows)
 
     def _progress(self, step: int, metrics, steps_per_s: float) -> None:
         if self.quiet:
