@@ -37,7 +37,7 @@ import envs_mjx
 from s3jax import adjacency as adj
 from s3jax import coarse_dynamics as cd
 from s3jax import hierarchy as hi
-from s3jax.config import HyperArrays, TrainConfig
+from s3jax.config import Hyper, HyperArrays, TrainConfig, hyper_arrays
 from s3jax.replay import ReplayBuffer, replay_add, replay_init, replay_sample
 from s3jax.td3 import TD3Batch, TD3Hyper, TD3Networks, TD3State, explore, td3_update
 
@@ -415,7 +415,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
     def _learn_metrics_shape():
         def probe(key):
             ts = init(key, None)
-            hyper = _zero_hyper()
+            hyper = hyper_arrays(Hyper())
             return learn(ts.agent, (ts.worker_buffer, ts.manager_buffer), key, hyper, 0)[1]
 
         return jax.eval_shape(probe, jax.random.PRNGKey(0))
@@ -508,8 +508,3 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         evaluate_population=evaluate_population,
     )
 
-
-def _zero_hyper() -> HyperArrays:
-    from s3jax.config import Hyper, hyper_arrays
-
-    return hyper_arrays(Hyper())

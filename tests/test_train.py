@@ -123,3 +123,16 @@ def test_hierarchy_learns_pointmaze(tmp_path):
     assert max(evals[-2:]) >= 0.6, evals
     assert (tmp_path / "run" / "metrics.csv").exists()
     assert "worker/critic_loss" in first
+
+
+def test_whole_run_is_one_program_over_seeds():
+    """PureJaxRL style: ``jit(vmap(train))`` trains several seeds end to end."""
+    config = dataclasses.replace(TINY, total_env_steps=2 * 50 * 8)
+    trainer = make_train(config, env=PointMaze())
+    hyper = stack_hypers([algorithm_hyper("s3")] * 2)
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    state, metrics = jax.jit(jax.vmap(trainer.train))(keys, hyper)
+    np.testing.assert_array_equal(metrics["env_steps"], [[400, 800], [400, 800]])
+    assert np.all(np.asarray(metrics["health/params_finite"]) == 1)
+    w = np.asarray(jax.tree.leaves(state.agent.worker.actor_params)[0])
+    assert not np.allclose(w[0], w[1])  # the two seeds trained differently
