@@ -24,7 +24,7 @@ from typing import Any
 import jax.numpy as jnp
 from flax import struct
 
-from s3jax.coarse_dynamics import DISPERSIONS
+from s3jax.coarse_dynamics import DISPERSIONS, dispersion_index
 
 ALGORITHMS = ("hiro", "hrac", "s3")
 TIME_LIMITS = ("terminal", "truncation")
@@ -134,7 +134,7 @@ def hyper_arrays(hyper: Hyper) -> HyperArrays:
     for f in dataclasses.fields(Hyper):
         v = getattr(hyper, f.name)
         if f.name == "dispersion":
-            values[f.name] = jnp.asarray(DISPERSIONS.index(v), jnp.int32)
+            values[f.name] = jnp.asarray(dispersion_index(v), jnp.int32)
         else:
             values[f.name] = jnp.asarray(float(v), jnp.float32)
     return HyperArrays(**values)

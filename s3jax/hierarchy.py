@@ -35,11 +35,6 @@ def subgoal_scale(goal_dims: int) -> Array:
     return jnp.asarray(HIRO_SUBGOAL_SCALE[:goal_dims], jnp.float32)
 
 
-def subgoal_from_action(raw_tanh: Array, subgoal_scale: Array) -> Array:
-    """Map a tanh-squashed manager output in [-1, 1] to a subgoal in [-scale, scale]."""
-    return raw_tanh * subgoal_scale
-
-
 def subgoal_transition(state: Array, subgoal: Array, next_state: Array) -> Array:
     """HIRO's goal transition h(s, g, s') = s + g - s' over the goal dims.
 
@@ -176,7 +171,6 @@ __all__ = [
     "correction_scores",
     "manager_observation",
     "off_policy_correction",
-    "subgoal_from_action",
     "subgoal_scale",
     "subgoal_transition",
     "worker_observation",

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from s3jax import hierarchy as hi
+from s3jax.td3 import TD3Networks
 
 OBS, GD, ACT, C, B = 6, 2, 3, 10, 16
 
@@ -52,7 +53,10 @@ def test_subgoal_scale_and_from_action():
     assert hi.subgoal_scale(15).shape == (15,)
     with pytest.raises(ValueError):
         hi.subgoal_scale(4)
-    out = hi.subgoal_from_action(jnp.array([1.0, -0.5, 0.2]), hi.subgoal_scale(3))
+    # the manager's actor output in [-1, 1] is scaled to these bounds (TD3Networks.act)
+    manager = TD3Networks(obs_size=1, action_size=3,
+                          action_scale=tuple(float(x) for x in hi.subgoal_scale(3)))
+    out = jnp.array([1.0, -0.5, 0.2]) * manager.scale
     np.testing.assert_allclose(out, [10.0, -5.0, 0.1], rtol=1e-6)
 
 
