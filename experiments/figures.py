@@ -7,7 +7,8 @@
 * ``fig3_learning_curves.png``: every run's members, one panel per task.
 * ``fig4_steps_to_finish_vs_c.png``: steps to finish against each run's manager period c.
 * ``fig5_landing_states_<run>_<label>.png`` per run: its first S3 member (``--member``
-  to choose), at its saved checkpoints (``--epochs`` to choose).
+  to choose), at its saved checkpoints (``--epochs`` to choose), or, for a run whose
+  checkpoints stayed on another machine, at the evaluations saved in ``<run>/eval``.
 * ``fig6_subgoal_trajectories_<task>.png`` per task: the first member of each algorithm
   over all runs of that task.
 """
@@ -64,15 +65,16 @@ def main(argv: list[str] | None = None) -> list[Path]:
     by_env = defaultdict(list)
     for run in args.runs:
         by_env[figures.read_config(run)["config"]["env"]].append(run)
-        if not figures.checkpoint_epochs(run):
-            print(f"skip Fig. 5/6 for {run}: no checkpoints", file=sys.stderr)
+        if not figures.checkpoint_epochs(run) and not figures.eval_record_epochs(run):
+            print(f"skip Fig. 5/6 for {run}: no checkpoints or evaluation records",
+                  file=sys.stderr)
             continue
         m = figures.default_member(run) if member is None else member
         fig = figures.landing_states(run, member=m, epochs=args.epochs, key=args.seed)
         label = next(iter(fig.s3jax_data.values()))["label"]
         save(fig, f"fig5_landing_states_{run.resolve().name}_{label}.png")
     for env, runs in sorted(by_env.items()):
-        runs = [r for r in runs if figures.checkpoint_epochs(r)]
+        runs = [r for r in runs if figures.checkpoint_epochs(r) or figures.eval_record_epochs(r)]
         if runs:
             save(figures.subgoal_trajectories(runs, n=args.n, key=args.seed),
                  f"fig6_subgoal_trajectories_{env}.png")

@@ -26,6 +26,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--name", default=None, help="run directory name under runs/")
     p.add_argument("--resume", action="store_true", help="continue runs/<name>")
     p.add_argument("--checkpoint-every", type=int, default=1, help="epochs between saves")
+    p.add_argument("--time-budget-s", type=float, default=None,
+                   help="wall-clock seconds per compiled program (compile included): stop, "
+                        "evaluate and checkpoint before it runs out; resume continues")
+    p.add_argument("--no-buffers", action="store_true",
+                   help="checkpoints without replay buffers (small; resume refills them)")
     a = p.parse_args(argv)
     base = TrainConfig(env=a.env)
     if a.steps is not None:
@@ -45,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         trainer_summary(pop.config, len(pop.labels), run_dir)
         try:
             run_population(pop.config, pop.hypers, pop.seeds, pop.labels, run_dir=run_dir,
-                           resume=a.resume, checkpoint_every=a.checkpoint_every)
+                           resume=a.resume, checkpoint_every=a.checkpoint_every,
+                           time_budget_s=a.time_budget_s, save_buffers=not a.no_buffers)
         except (ValueError, FileExistsError, FileNotFoundError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2

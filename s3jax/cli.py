@@ -42,6 +42,8 @@ class TrainArgs:
     checkpoint_every: int = 1
     keep_checkpoints: int = 3
     save_buffers: bool = True
+    time_budget_s: float | None = None
+    """wall-clock budget (compile included): stop, evaluate and checkpoint before it ends"""
     config: TrainConfig = TrainConfig()
     hyper: HyperOverrides = HyperOverrides()  # type: ignore[valid-type]
 
@@ -92,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run_population(
             config, hypers, seeds, labels, run_dir=run_dir, resume=resume,
             checkpoint_every=args.checkpoint_every, keep_checkpoints=args.keep_checkpoints,
-            save_buffers=args.save_buffers,
+            save_buffers=args.save_buffers, time_budget_s=args.time_budget_s,
         )
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

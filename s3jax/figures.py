@@ -24,6 +24,7 @@ directories, are the seeds averaged. SEM = sample std (ddof 1) / sqrt(n); 0 for 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -123,6 +124,66 @@ def default_member(run_dir: str | Path) -> int:
         if algorithm_of(label) == "s3":
             return i
     return 0
+
+
+def eval_record_epochs(run_dir: str | Path) -> list[int]:
+    """Epochs with a saved evaluation record (``<run_dir>/eval/epoch_*.npz``)."""
+    d = Path(run_dir) / "eval"
+    if not d.is_dir():
+        return []
+    return sorted(int(p.stem.split("_")[1]) for p in d.glob("epoch_*.npz"))
+
+
+def read_eval_record(run_dir: str | Path, epoch: int | None = None) -> dict[str, np.ndarray]:
+    """One evaluation record (the latest if ``epoch`` is None); arrays have a member axis."""
+    epochs = eval_record_epochs(run_dir)
+    if not epochs:
+        raise FileNotFoundError(f"no evaluation records under {run_dir}/eval")
+    epoch = epochs[-1] if epoch is None else epoch
+    if epoch not in epochs:
+        raise ValueError(f"no evaluation record of epoch {epoch} in {run_dir}; saved: {epochs}")
+    with np.load(Path(run_dir) / "eval" / f"epoch_{epoch:06d}.npz") as f:
+        record = {k: f[k] for k in f.files}
+    record["epoch"] = epoch
+    return record
+
+
+def member_index(run_dir: str | Path, member: int | str) -> tuple[int, str]:
+    """``(index, label)`` of a member given by index or label."""
+    labels = read_config(run_dir)["labels"]
+    if isinstance(member, str) and member in labels:
+        return labels.index(member), member
+    if isinstance(member, int) and not isinstance(member, bool) and 0 <= member < len(labels):
+        return member, labels[member]
+    raise ValueError(f"member {member!r} not in {run_dir}; members: {labels}")
+
+
+def record_trajectory(record: dict, index: int) -> dict[str, np.ndarray]:
+    """Member ``index``'s evaluation trajectory from a record (as :func:`eval_rollout`)."""
+    keys = ("positions", "subgoal_starts", "subgoal_targets", "subgoals")
+    return {k: np.asarray(record[k][index], np.float64) for k in keys}
+
+
+def record_landing_data(record: dict, index: int, manager_period: int) -> dict[str, np.ndarray]:
+    """:func:`landing_data` of member ``index`` from a saved evaluation record."""
+    traj = record_trajectory(record, index)
+    e, periods, gd = traj["subgoals"].shape
+    ends = traj["positions"].reshape(e, periods, manager_period, gd)[:, :, -1]
+    return {
+        "starts": traj["subgoal_starts"].reshape(-1, gd),
+        "subgoals": traj["subgoals"].reshape(-1, gd),
+        "landings": (ends - traj["subgoal_starts"]).reshape(-1, gd),
+        "pred_mean": np.asarray(record["pred_mean"][index]).reshape(-1, gd),
+        "pred_cov": np.asarray(record["pred_cov"][index]).reshape(-1, gd, gd),
+    }
+
+
+def _use_records(run_dir: str | Path, source: str) -> bool:
+    if source not in ("auto", "checkpoints", "records"):
+        raise ValueError(f"source must be 'auto', 'checkpoints' or 'records', got {source!r}")
+    if source == "auto":
+        return not checkpoint_epochs(run_dir) and bool(eval_record_epochs(run_dir))
+    return source == "records"
 
 
 def _colour(algo: str, seen: dict) -> str:
@@ -344,7 +405,7 @@ def covariance_ellipse(mean, cov, n_std: float = 2.0, **style) -> Ellipse:
 # ---------------------------------------------------------------------------- Fig. 5
 def landing_states(run_dir: str | Path, member: int | str | None = None,
                    epochs: Sequence[int] | None = None, key=0, n_ellipses: int = 12,
-                   max_checkpoints: int = 4) -> Figure:
+                   max_checkpoints: int = 4, source: str = "auto") -> Figure:
     """Fig. 5: landing displacements s_{t+c} - s_t and subgoals g_t, one panel per checkpoint.
 
     ``member`` defaults to the run's first S3 member; ``epochs`` to the saved checkpoints
@@ -353,14 +414,22 @@ def landing_states(run_dir: str | Path, member: int | str | None = None,
     ``n_ellipses`` periods spread over the rollouts the MDN's predicted mixture mean (+)
     and 2-sigma ellipse of Sigma_mix. On AntPush the hazard wedge (:func:`in_hazard`) is
     shaded and the title gives the fraction of start-cell subgoals / landings inside it.
+
+    ``source``: ``"checkpoints"`` rolls the saved policies out again (``key`` picks the
+    episodes); ``"records"`` draws the evaluations saved during training
+    (``<run_dir>/eval``, ``epochs`` then name evaluation epochs); ``"auto"`` uses the
+    checkpoints when there are any, else the records.
     """
     import s3jax
 
     run_dir = Path(run_dir)
     member = default_member(run_dir) if member is None else member
-    saved = checkpoint_epochs(run_dir)
+    records = _use_records(run_dir, source)
+    saved = ({e: False for e in eval_record_epochs(run_dir)} if records
+             else checkpoint_epochs(run_dir))
     if not saved:
-        raise FileNotFoundError(f"no checkpoints under {run_dir}/checkpoints")
+        raise FileNotFoundError(
+            f"no {'evaluation records' if records else 'checkpoints'} under {run_dir}")
     if epochs is None:
         avail = sorted(saved)
         idx = np.unique(np.linspace(0, len(avail) - 1, min(max_checkpoints, len(avail)))
@@ -369,16 +438,23 @@ def landing_states(run_dir: str | Path, member: int | str | None = None,
     missing = [ep for ep in epochs if ep not in saved]
     if missing:
         raise ValueError(f"epochs {missing} not saved in {run_dir}; saved: {sorted(saved)}")
-    env = read_config(run_dir)["config"]["env"]
+    record = read_config(run_dir)
+    env = record["config"]["env"]
     panels = []
     for ep in epochs:
-        loaded = s3jax.load(run_dir, member=member, epoch=ep, best=saved[ep])
-        panels.append((ep, loaded, landing_data(loaded, key)))
+        if records:
+            index, label = member_index(run_dir, member)
+            d = record_landing_data(read_eval_record(run_dir, ep), index,
+                                    int(record["config"]["manager_period"]))
+        else:
+            loaded = s3jax.load(run_dir, member=member, epoch=ep, best=saved[ep])
+            label, d = loaded.label, landing_data(loaded, key)
+        panels.append((ep, label, d))
 
     fig = Figure(figsize=(max(5.5, 4.2 * len(panels)), 4.6), layout="constrained")
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     data = {}
-    for ax, (ep, loaded, d) in zip(axes, panels, strict=True):
+    for ax, (ep, label, d) in zip(axes, panels, strict=True):
         g, land, mu = d["subgoals"][:, :2], d["landings"][:, :2], d["pred_mean"][:, :2]
         pick = np.unique(np.linspace(0, len(g) - 1, min(n_ellipses, len(g))).round().astype(int))
         radius = 1.1 * max(np.abs(g).max(), np.abs(land).max(), np.abs(mu[pick]).max(), 1e-3)
@@ -409,8 +485,8 @@ def landing_states(run_dir: str | Path, member: int | str | None = None,
         ax.set_xlabel(r"$\Delta x$ (relative to $s_t$)")
         ax.set_ylabel(r"$\Delta y$")
         miss = float(np.linalg.norm(land - g, axis=-1).mean())
-        title = f"{loaded.label}, epoch {ep}: mean miss {miss:.2f}"
-        info = {"label": loaded.label, "miss": miss, "pick": pick, **d}
+        title = f"{label}, epoch {ep}: mean miss {miss:.2f}"
+        info = {"label": label, "miss": miss, "pick": pick, **d}
         if env == "antpush":
             (x0, x1), (y0, y1) = HAZARD_START_CELL
             s = d["starts"]
@@ -430,6 +506,16 @@ def landing_states(run_dir: str | Path, member: int | str | None = None,
 
 
 # ---------------------------------------------------------------------------- Fig. 6
+@dataclasses.dataclass(frozen=True)
+class _Member:
+    """What a Fig. 6 panel needs of a member, from a checkpoint or a record."""
+
+    label: str
+    epoch: int
+    config: object
+    env: object
+
+
 def _expand_members(items) -> list[tuple[Path, int | str]]:
     """Run dirs -> their first member of each algorithm; (run_dir, member) pairs kept."""
     out = []
@@ -466,22 +552,35 @@ def _draw_map(ax, env_name: str, env) -> None:
 
 
 def subgoal_trajectories(run_dirs_or_members, n: int = 50, key=0,
-                         show_paths: bool = True) -> Figure:
+                         show_paths: bool = True, source: str = "auto") -> Figure:
     """Fig. 6: the manager's absolute subgoals s_t + g_t over ``n`` evaluation runs.
 
     ``run_dirs_or_members``: run directories (each contributes its first member of every
     algorithm) and/or ``(run_dir, member)`` pairs. One panel per member, S3 first, then
     HRAC, HIRO, others. Each episode's subgoal sequence is a line of dots; the ant's path
     is drawn in light grey under it. Deterministic policies, so episodes differ only by
-    the reset noise of their keys (as in training's evaluation).
+    the reset noise of their keys (as in training's evaluation). ``source`` as in
+    :func:`landing_states`; records give the run's last evaluation (at most its
+    ``num_eval_episodes`` runs).
     """
     import s3jax
+    from s3jax.train import make_env
 
     items = [run_dirs_or_members] if isinstance(run_dirs_or_members, str | Path) \
         else list(run_dirs_or_members)
     members = _expand_members(items)
     panels = []
     for run_dir, member in members:
+        if _use_records(run_dir, source):
+            from s3jax.checkpoint import config_from_record
+
+            index, label = member_index(run_dir, member)
+            rec = read_eval_record(run_dir)
+            config = config_from_record(read_config(run_dir))[0]
+            traj = {k: v[:n] for k, v in record_trajectory(rec, index).items()}
+            panels.append((algorithm_of(label), run_dir,
+                           _Member(label, rec["epoch"], config, make_env(config)), traj))
+            continue
         loaded = s3jax.load(run_dir, member=member)
         base = jax.random.PRNGKey(key) if isinstance(key, int) else key
         trajs, got, i = [], 0, 0
@@ -491,7 +590,9 @@ def subgoal_trajectories(run_dirs_or_members, n: int = 50, key=0,
             got += t["positions"].shape[0]
             i += 1
         traj = {k: np.concatenate([t[k] for t in trajs])[:n] for k in trajs[0]}
-        panels.append((algorithm_of(loaded.label), run_dir, loaded, traj))
+        panels.append((algorithm_of(loaded.label), run_dir,
+                       _Member(loaded.label, loaded.epoch, loaded.config, loaded.trainer.env),
+                       traj))
     panels.sort(key=lambda p: _algo_sort_key(p[0]))
 
     fig = Figure(figsize=(5.2 * len(panels), 5.4), layout="constrained")
@@ -499,7 +600,7 @@ def subgoal_trajectories(run_dirs_or_members, n: int = 50, key=0,
     data = []
     seen: dict = {}
     for ax, (algo, run_dir, loaded, traj) in zip(axes, panels, strict=True):
-        env = loaded.trainer.env
+        env = loaded.env
         _draw_map(ax, loaded.config.env, env)
         colour = _colour(algo, seen)
         targets = traj["subgoal_targets"]

@@ -93,7 +93,11 @@ class RunLogger:
         eta_txt = f"{eta:6.0f}s" if math.isfinite(eta) else "     ?"
         line = (f"\r[{bar}] {step:>10,d}/{self.total_steps:,d} steps  {steps_per_s:9,.0f} steps/s"
                 f"{succ_txt}  ETA {eta_txt}")
-        sys.stderr.write(line + ("\n" if frac >= 1.0 else ""))
+        # On a terminal the line redraws in place; in a log file each epoch gets its own.
+        if sys.stderr.isatty():
+            sys.stderr.write(line + ("\n" if frac >= 1.0 else ""))
+        else:
+            sys.stderr.write(line.lstrip("\r") + "\n")
         sys.stderr.flush()
 
     def close(self) -> None:

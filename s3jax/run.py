@@ -71,10 +71,24 @@ def run_population(
     keep_checkpoints: int = 3,
     save_buffers: bool = True,
     max_epochs: int | None = None,
+    time_budget_s: float | None = None,
+    eval_records: bool = True,
     quiet: bool = False,
     tensorboard: bool = True,
 ) -> RunResult:
-    """Train a population; ``max_epochs`` stops early (used to simulate interruption)."""
+    """Train a population, evaluating, logging and checkpointing between epochs.
+
+    ``max_epochs`` stops early (used to simulate interruption). ``time_budget_s`` stops
+    after the last epoch whose training, evaluation and save still fit the wall-clock
+    budget (compile included); that epoch is evaluated and checkpointed, so the run can
+    be resumed towards ``total_env_steps`` later. ``<run_dir>/summary.json`` records
+    why and where the run stopped, its timings, device and peak memory.
+
+    With ``eval_records`` every evaluation also writes ``<run_dir>/eval/epoch_*.npz``:
+    each member's evaluation trajectories and the MDN's predicted landing moments, a few
+    MB that draw Fig. 5 and 6 without the checkpoints (which can be GBs and stay on the
+    machine that trained).
+    """
     if not (len(hypers) == len(seeds) == len(labels)):
         raise ValueError(
             f"hypers ({len(hypers)}), seeds ({len(seeds)}) and labels ({len(labels)}) "
@@ -122,20 +136,32 @@ def run_population(
         if run_dir is not None else None
     )
     eval_key = jax.random.PRNGKey(10_000 + seeds[0])
+    landing_moments = make_landing_moments(trainer)
     history: list[dict] = []
     num_epochs = trainer.num_epochs
     stop = num_epochs if max_epochs is None else min(num_epochs, start_epoch + max_epochs)
+    clock = _Clock(time_budget_s)
+    stopped = "completed" if stop == num_epochs else "max_epochs"
+    epoch = start_epoch - 1
     for epoch in range(start_epoch, stop):
         t0 = time.time()
         state, metrics = trainer.epoch_population(state, hyper, epoch)
         metrics = jax.device_get(metrics)
         dt = time.time() - t0
+        clock.epochs.append(dt)
         steps_per_s = trainer.steps_per_epoch * len(seeds) / dt
-        is_eval = (epoch + 1) % config.eval_every == 0 or epoch == num_epochs - 1
+        out_of_time = epoch < stop - 1 and clock.must_stop()
+        is_eval = (epoch + 1) % config.eval_every == 0 or epoch == num_epochs - 1 or out_of_time
         if is_eval:
+            t1 = time.time()
             k = jax.random.split(jax.random.fold_in(eval_key, epoch), len(seeds))
-            ev, _ = trainer.evaluate_population(state, k, hyper)
+            ev, traj = trainer.evaluate_population(state, k, hyper)
             metrics.update(jax.device_get(ev))
+            if eval_records and run_dir is not None:
+                write_eval_record(run_dir, epoch, labels, ev, traj,
+                                  landing_moments(state, traj))
+            clock.evals.append(time.time() - t1)
+            metrics["time/eval_s"] = np.full(len(seeds), clock.evals[-1])
         metrics["time/epoch_s"] = np.full(len(seeds), dt)
         bad = _first_nonfinite(metrics)
         if bad is None and np.any(metrics["health/params_finite"] < 1):
@@ -152,11 +178,132 @@ def run_population(
         history.append({k: np.asarray(v) for k, v in metrics.items()})
         if logger:
             logger.log(epoch, metrics, steps_per_s)
-        if ckpt and ((epoch + 1) % checkpoint_every == 0 or epoch == num_epochs - 1):
+        if ckpt and ((epoch + 1) % checkpoint_every == 0 or epoch == num_epochs - 1
+                     or out_of_time):
+            t1 = time.time()
             success = float(np.mean(metrics["eval/success_any"])) if is_eval else None
             ckpt.save(epoch, state, success)
+            clock.saves.append(time.time() - t1)
+        if out_of_time:
+            stopped = "time_budget"
+            break
     if logger:
         logger.close()
     if ckpt:
         ckpt.close()
+    if run_dir is not None:
+        write_summary(run_dir, trainer, labels, history, clock, stopped, epoch, start_epoch)
     return RunResult(trainer=trainer, state=state, history=history, run_dir=run_dir)
+
+
+def make_landing_moments(trainer):
+    """Jitted ``(population state, eval trajectory) -> MDN mixture moments`` per period.
+
+    The MDN's predicted mean and covariance of s_{t+c} - s_t at each evaluation manager
+    step (s_t, g_t): what Fig. 5 draws over the landings.
+    """
+    from s3jax import coarse_dynamics as cd
+
+    def one(ts, traj):
+        e, periods, gd = traj["subgoals"].shape
+        obs = traj["subgoal_obs"].reshape(e * periods, -1)
+        subgoals = traj["subgoals"].reshape(e * periods, gd)
+        params = trainer.mdn.apply(ts.agent.mdn.params, cd.mdn_input(obs, subgoals))
+        mean, cov = cd.predictive_moments(params)
+        return {"pred_mean": mean.reshape(e, periods, gd),
+                "pred_cov": cov.reshape(e, periods, gd, gd)}
+
+    return jax.jit(jax.vmap(one))
+
+
+def write_eval_record(run_dir: Path, epoch: int, labels: list[str], metrics: dict,
+                      traj: dict, moments: dict) -> Path:
+    """``<run_dir>/eval/epoch_<epoch>.npz``: one evaluation, every member (leading axis)."""
+    out = Path(run_dir) / "eval"
+    out.mkdir(parents=True, exist_ok=True)
+    host = jax.device_get({k: v for k, v in traj.items() if k != "subgoal_obs"})
+    arrays = {
+        "labels": np.asarray(labels),
+        "positions": np.asarray(host["positions"], np.float16),
+        **{k: np.asarray(host[k], np.float32)
+           for k in ("subgoal_starts", "subgoal_targets", "subgoals")},
+        **{k: np.asarray(v, np.float32) for k, v in jax.device_get(moments).items()},
+        **{k.replace("/", "_"): np.asarray(v, np.float32)
+           for k, v in jax.device_get(metrics).items()},
+    }
+    path = out / f"epoch_{epoch:06d}.npz"
+    tmp = out / f".epoch_{epoch:06d}.tmp.npz"
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+    return path
+
+
+@dataclasses.dataclass
+class _Clock:
+    """Wall-clock bookkeeping for ``time_budget_s``: epoch, evaluation and save times."""
+
+    budget_s: float | None
+    start: float = dataclasses.field(default_factory=time.time)
+    epochs: list[float] = dataclasses.field(default_factory=list)
+    evals: list[float] = dataclasses.field(default_factory=list)
+    saves: list[float] = dataclasses.field(default_factory=list)
+
+    @staticmethod
+    def _typical(times: list[float]) -> float:
+        # The first entry includes compilation; once there are others, ignore it.
+        return float(np.median(times[1:] if len(times) > 1 else times)) if times else 0.0
+
+    def must_stop(self) -> bool:
+        """Whether another epoch (plus this one's and its own evaluation and save) overruns."""
+        if self.budget_s is None:
+            return False
+        elapsed = time.time() - self.start
+        epoch = self._typical(self.epochs)
+        # Until a second evaluation is timed, the only one includes its compile; an
+        # evaluation (fewer envs, no updates) is bounded by an epoch instead.
+        evaluation = self._typical(self.evals) if len(self.evals) > 1 else epoch
+        save = self._typical(self.saves) or 5.0
+        return elapsed + epoch + 2 * evaluation + 2 * save > self.budget_s
+
+
+def _peak_gib() -> float | None:
+    stats = jax.devices()[0].memory_stats() if hasattr(jax.devices()[0], "memory_stats") else None
+    peak = (stats or {}).get("peak_bytes_in_use")
+    return None if peak is None else peak / 2**30
+
+
+def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict],
+                  clock: _Clock, stopped: str, last_epoch: int, start_epoch: int) -> dict:
+    """``summary.json``: where and why the run stopped, timings, device, final evaluation."""
+    import datetime
+    import json
+
+    device = jax.devices()[0]
+    members = len(labels)
+    steady = clock.epochs[1:] or clock.epochs
+    epoch_s = float(np.median(steady)) if steady else None
+    last_eval = next((h for h in reversed(history) if "eval/success_any" in h), None)
+    summary = {
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "device": f"{device.platform} ({device.device_kind})",
+        "jax": jax.__version__,
+        "stopped": stopped,
+        "epochs_run": len(clock.epochs),
+        "first_epoch": start_epoch,
+        "last_epoch": last_epoch,
+        "env_steps_per_member": int(np.asarray(history[-1]["env_steps"])[0]) if history else 0,
+        "total_env_steps": trainer.config.total_env_steps,
+        "wall_s": time.time() - clock.start,
+        "first_epoch_s (compile included)": clock.epochs[0] if clock.epochs else None,
+        "median_epoch_s": epoch_s,
+        "median_eval_s": float(np.median(clock.evals[1:] or clock.evals)) if clock.evals else None,
+        "env_steps_per_s_all_members": (trainer.steps_per_epoch * members / epoch_s
+                                        if epoch_s else None),
+        "peak_device_gib": _peak_gib(),
+        "final_eval": None if last_eval is None else {
+            k: dict(zip(labels, np.asarray(v).astype(float).tolist(), strict=True))
+            for k, v in last_eval.items() if k.startswith("eval/")
+        },
+    }
+    (Path(run_dir) / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary

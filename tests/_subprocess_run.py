@@ -42,7 +42,7 @@ HYPERS = [algorithm_hyper("s3"), algorithm_hyper("hrac")]
 SEEDS = [0, 1]
 LABELS = ["s3-s0", "hrac-s1"]
 # Wall-clock columns, the only ones that may differ between equal runs.
-TIMING = ("steps_per_s", "time/epoch_s")
+TIMING = ("steps_per_s", "time/epoch_s", "time/eval_s")
 
 
 def flat_leaves(tree) -> dict[str, np.ndarray]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import importlib.util
+import json
 import os
 import shutil
 import signal
@@ -162,6 +163,27 @@ def test_resume_is_bit_exact(full, stopped, tmp_path):
     # Not trivially equal: the run learned between the checkpoint and the end.
     k = next(k for k in full.state if "worker" in k and "actor_params" in k)
     assert not np.array_equal(stopped.state[k], full.state[k])
+
+
+def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path):
+    """A budget too small for a second epoch: epoch 0 is evaluated and saved although
+    neither falls on its schedule, summary.json says why, and resuming finishes the run."""
+    config = dataclasses.replace(CONFIG, eval_every=10)
+    run_dir = tmp_path / "run"
+    cut = train(run_dir, config=config, checkpoint_every=10, time_budget_s=1e-3)
+    assert len(cut.history) == 1 and "eval/success_any" in cut.history[0]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["stopped"] == "time_budget"
+    assert (summary["last_epoch"], summary["env_steps_per_member"]) == (0, STEPS)
+    assert set(summary["final_eval"]["eval/success_any"]) == set(LABELS)
+    ckpt = RunCheckpointer(run_dir)
+    assert ckpt.latest_epoch() == 0
+    ckpt.close()
+    resumed = train(run_dir, config=config, checkpoint_every=10, resume=True)
+    assert len(resumed.history) == EPOCHS - 1
+    assert_same_state(helper.flat_leaves(resumed.state), full.state)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert (summary["stopped"], summary["last_epoch"]) == ("completed", EPOCHS - 1)
 
 
 # ----------------------------------------------------------------------------- 2. killed in a save

@@ -231,6 +231,41 @@ def test_landing_states_draws_rollouts_and_mdn_moments(run_dir):
         figures.landing_states(run_dir, epochs=[99])
 
 
+def test_eval_records_replay_the_checkpoints(run_dir):
+    """Each evaluation record = a rollout of that epoch's checkpoint with the same key,
+    and the records alone draw Fig. 5 and 6 (the path for runs whose checkpoints stayed
+    on the GPU machine)."""
+    assert figures.eval_record_epochs(run_dir) == list(range(EPOCHS))
+    c, ep = 5, EPOCHS - 1
+    rec = figures.read_eval_record(run_dir, ep)
+    assert list(rec["labels"]) == LABELS
+    key = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(10_000), ep), len(LABELS))
+    for i in (0, 2):
+        loaded = s3jax.load(run_dir, member=i, epoch=ep)
+        traj = figures.eval_rollout(loaded, key[i])
+        mine = figures.record_trajectory(rec, i)
+        np.testing.assert_allclose(mine["positions"], traj["positions"], rtol=2e-3, atol=2e-3)
+        np.testing.assert_allclose(mine["subgoal_targets"], traj["subgoal_targets"], atol=1e-5)
+        d = figures.record_landing_data(rec, i, c)
+        obs = traj["subgoal_obs"].reshape(len(d["subgoals"]), -1)
+        mean, cov = cd.predictive_moments(loaded.mdn(obs, d["subgoals"]))
+        np.testing.assert_allclose(d["pred_mean"], mean, rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(d["pred_cov"], cov, rtol=1e-4, atol=1e-6)
+        success = (np.linalg.norm(traj["positions"] - np.asarray(loaded.trainer.env.eval_goal),
+                                  axis=-1) < loaded.trainer.env.success_radius).any(1).mean()
+        assert rec["eval_success_any"][i] == pytest.approx(success)
+    fig = figures.landing_states(run_dir, source="records", n_ellipses=3)
+    assert sorted(fig.s3jax_data) == list(range(EPOCHS))
+    np.testing.assert_allclose(fig.s3jax_data[ep]["landings"],
+                               figures.record_landing_data(rec, 0, c)["landings"])
+    fig = figures.subgoal_trajectories([run_dir], n=3, source="records")
+    assert [(d["label"], d["epoch"]) for d in fig.s3jax_data] == [("s3-s0", ep), ("hrac-s0", ep)]
+    np.testing.assert_allclose(fig.s3jax_data[1]["subgoal_targets"],
+                               rec["subgoal_targets"][2][:3])
+    with pytest.raises(ValueError, match="source"):
+        figures.landing_states(run_dir, source="disk")
+
+
 def test_hazard_wedge():
     d = np.array([[0.0, 1.0], [1.0, 0.0], [-1.0, 2.0], [0.0, -1.0], [2.0, 1.0]])
     np.testing.assert_array_equal(figures.in_hazard(d), [True, False, True, False, False])
