@@ -26,6 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--name", default=None, help="run directory name under runs/")
     p.add_argument("--resume", action="store_true", help="continue runs/<name>")
     p.add_argument("--checkpoint-every", type=int, default=1, help="epochs between saves")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override the sweep file, e.g. --set config.manager_period=20 "
+                        "--set 'seeds=[0, 1]' (repeatable)")
     p.add_argument("--time-budget-s", type=float, default=None,
                    help="wall-clock seconds per compiled program (compile included): stop, "
                         "evaluate and checkpoint before it runs out; resume continues")
@@ -36,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.steps is not None:
         base = dataclasses.replace(base, total_env_steps=a.steps)
     try:
-        populations = load_sweep(a.sweep, base)
+        populations = load_sweep(a.sweep, base, a.set)
         needs = [check_fits(pop) for pop in populations]
     except (ValueError, MemoryError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

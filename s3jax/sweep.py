@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -93,11 +94,33 @@ def parse_sweep(spec: dict, base: TrainConfig) -> list[Population]:
     return populations
 
 
-def load_sweep(path: str | Path, base: TrainConfig) -> list[Population]:
+def load_sweep(path: str | Path, base: TrainConfig,
+               overrides: Sequence[str] = ()) -> list[Population]:
+    """Populations of a sweep file; ``overrides`` are ``section.field=value`` strings
+    (YAML values) replacing the file's entries, e.g. ``config.manager_period=20``."""
     spec = yaml.safe_load(Path(path).read_text()) or {}
     if not isinstance(spec, dict):
         raise ValueError(f"{path}: a sweep file is a mapping with keys {SWEEP_KEYS}")
-    return parse_sweep(spec, base)
+    return parse_sweep(apply_overrides(spec, overrides), base)
+
+
+def apply_overrides(spec: dict, overrides: Sequence[str]) -> dict:
+    """``["config.num_envs=32", "seeds=[0, 1]", "hyper.beta=[0.1, 1]"]`` onto a sweep spec."""
+    spec = {k: (dict(v) if isinstance(v, dict) else v) for k, v in spec.items()}
+    for item in overrides:
+        name, sep, value = item.partition("=")
+        section, _, field = name.strip().partition(".")
+        if not sep or section not in SWEEP_KEYS or (section in ("hyper", "config")) != bool(field):
+            raise ValueError(
+                f"override {item!r}: expected algos=..., seeds=..., hyper.<field>=... or "
+                "config.<field>=..."
+            )
+        parsed = yaml.safe_load(value)
+        if field:
+            spec[section] = {**(spec.get(section) or {}), field: parsed}
+        else:
+            spec[section] = parsed
+    return spec
 
 
 def estimate_bytes(population: Population) -> dict[str, int]:

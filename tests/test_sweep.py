@@ -56,3 +56,18 @@ def test_memory_estimate_scales_with_members_and_refuses_what_cannot_fit():
     assert estimate_bytes(big)["state"] > a["state"]
     with pytest.raises(MemoryError, match="GiB too much"):
         check_fits(three, device=_TinyDevice())
+
+
+def test_command_line_overrides_replace_sweep_entries():
+    from s3jax.sweep import apply_overrides
+
+    spec = {"algos": ["s3"], "seeds": [0, 1, 2], "config": {"manager_period": [5, 10], "num_envs": 4}}
+    out = apply_overrides(spec, ["config.manager_period=10", "seeds=[7]", "hyper.beta=[0.5, 1]"])
+    assert out == {"algos": ["s3"], "seeds": [7], "hyper": {"beta": [0.5, 1]},
+                   "config": {"manager_period": 10, "num_envs": 4}}
+    assert spec["config"]["manager_period"] == [5, 10]  # the file's spec is not mutated
+    [pop] = parse_sweep(out, BASE)
+    assert pop.config.manager_period == 10 and pop.labels == ["s3-beta0.5-s7", "s3-beta1-s7"]
+    for bad in ("config=3", "seeds", "hyperbeta=1", "config.=1", "algo=[s3]"):
+        with pytest.raises(ValueError, match="override"):
+            apply_overrides(spec, [bad])
