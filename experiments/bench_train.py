@@ -70,6 +70,9 @@ def bench(env_name: str, members: int, num_envs: int, worker_utd: float, base: T
     jax.block_until_ready(m)
     epoch_s = time.perf_counter() - t0
     steps = trainer.steps_per_epoch * members
+    print(f"{env_name} P={members} N={num_envs} utd={worker_utd}: compile+first epoch "
+          f"{first:.1f} s, epoch {epoch_s:.2f} s, {steps / epoch_s:,.0f} env steps/s, peak "
+          f"{peak_gib():.2f} GiB", flush=True)
     rollout = env_rollout_s(trainer.env, members * num_envs, trainer.env.episode_length)
     return {
         "env": env_name, "P": members, "N": num_envs, "utd": worker_utd,

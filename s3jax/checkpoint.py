@@ -47,7 +47,9 @@ def config_from_record(record: dict) -> tuple[TrainConfig, list[Hyper], list[str
     raw = dict(record["config"])
     for name in ("hidden", "mdn_hidden"):
         raw[name] = tuple(raw[name])
-    raw["env_overrides"] = tuple(tuple(kv) for kv in raw["env_overrides"])
+    # JSON turned tuples (a PointMaze grid, say) into lists: back to the config's tuples.
+    as_tuples = lambda v: tuple(map(as_tuples, v)) if isinstance(v, list) else v  # noqa: E731
+    raw["env_overrides"] = tuple((k, as_tuples(v)) for k, v in raw["env_overrides"])
     return TrainConfig(**raw), [Hyper(**h) for h in record["hypers"]], list(record["labels"])
 
 

@@ -96,6 +96,7 @@ def run_population(
         )
     for h in hypers:
         h.validate()
+    clock = _Clock(time_budget_s)
     record = config_record(config, hypers, labels)
     record["seeds"] = [int(s) for s in seeds]
     record["save_buffers"] = save_buffers
@@ -140,15 +141,18 @@ def run_population(
     history: list[dict] = []
     num_epochs = trainer.num_epochs
     stop = num_epochs if max_epochs is None else min(num_epochs, start_epoch + max_epochs)
-    clock = _Clock(time_budget_s)
     stopped = "completed" if stop == num_epochs else "max_epochs"
     epoch = start_epoch - 1
     for epoch in range(start_epoch, stop):
         t0 = time.time()
         state, metrics = trainer.epoch_population(state, hyper, epoch)
+        # Dispatch is asynchronous: the call returns once traced, compiled and enqueued,
+        # so the wait below is the epoch's device time, free of compilation.
+        t_dispatched = time.time()
         metrics = jax.device_get(metrics)
         dt = time.time() - t0
-        clock.epochs.append(dt)
+        clock.epochs.append(time.time() - t_dispatched)
+        clock.dispatch.append(t_dispatched - t0)
         steps_per_s = trainer.steps_per_epoch * len(seeds) / dt
         out_of_time = epoch < stop - 1 and clock.must_stop()
         is_eval = (epoch + 1) % config.eval_every == 0 or epoch == num_epochs - 1 or out_of_time
@@ -156,12 +160,14 @@ def run_population(
             t1 = time.time()
             k = jax.random.split(jax.random.fold_in(eval_key, epoch), len(seeds))
             ev, traj = trainer.evaluate_population(state, k, hyper)
+            t_dispatched = time.time()
             metrics.update(jax.device_get(ev))
             if eval_records and run_dir is not None:
                 write_eval_record(run_dir, epoch, labels, ev, traj,
                                   landing_moments(state, traj))
-            clock.evals.append(time.time() - t1)
-            metrics["time/eval_s"] = np.full(len(seeds), clock.evals[-1])
+            clock.evals.append(time.time() - t_dispatched)
+            clock.eval_dispatch.append(t_dispatched - t1)
+            metrics["time/eval_s"] = np.full(len(seeds), time.time() - t1)
         metrics["time/epoch_s"] = np.full(len(seeds), dt)
         bad = _first_nonfinite(metrics)
         if bad is None and np.any(metrics["health/params_finite"] < 1):
@@ -244,14 +250,15 @@ class _Clock:
 
     budget_s: float | None
     start: float = dataclasses.field(default_factory=time.time)
-    epochs: list[float] = dataclasses.field(default_factory=list)
-    evals: list[float] = dataclasses.field(default_factory=list)
+    epochs: list[float] = dataclasses.field(default_factory=list)  # device time
+    evals: list[float] = dataclasses.field(default_factory=list)  # device time
     saves: list[float] = dataclasses.field(default_factory=list)
+    dispatch: list[float] = dataclasses.field(default_factory=list)  # trace + compile
+    eval_dispatch: list[float] = dataclasses.field(default_factory=list)
 
     @staticmethod
     def _typical(times: list[float]) -> float:
-        # The first entry includes compilation; once there are others, ignore it.
-        return float(np.median(times[1:] if len(times) > 1 else times)) if times else 0.0
+        return float(np.median(times)) if times else 0.0
 
     def must_stop(self) -> bool:
         """Whether another epoch (plus this one's and its own evaluation and save) overruns."""
@@ -259,11 +266,12 @@ class _Clock:
             return False
         elapsed = time.time() - self.start
         epoch = self._typical(self.epochs)
-        # Until a second evaluation is timed, the only one includes its compile; an
-        # evaluation (fewer envs, no updates) is bounded by an epoch instead.
-        evaluation = self._typical(self.evals) if len(self.evals) > 1 else epoch
+        # Until an evaluation ran, bound one (fewer envs, no updates) by an epoch, and its
+        # still pending compile by half the epoch's.
+        evaluation = self._typical(self.evals) if self.evals else epoch
+        pending = 0.0 if self.evals else 0.5 * self.dispatch[0]
         save = self._typical(self.saves) or 5.0
-        return elapsed + epoch + 2 * evaluation + 2 * save > self.budget_s
+        return elapsed + epoch + evaluation + pending + 2 * save > self.budget_s
 
 
 def _peak_gib() -> float | None:
@@ -280,8 +288,7 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
 
     device = jax.devices()[0]
     members = len(labels)
-    steady = clock.epochs[1:] or clock.epochs
-    epoch_s = float(np.median(steady)) if steady else None
+    epoch_s = float(np.median(clock.epochs)) if clock.epochs else None
     last_eval = next((h for h in reversed(history) if "eval/success_any" in h), None)
     summary = {
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -294,9 +301,10 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         "env_steps_per_member": int(np.asarray(history[-1]["env_steps"])[0]) if history else 0,
         "total_env_steps": trainer.config.total_env_steps,
         "wall_s": time.time() - clock.start,
-        "first_epoch_s (compile included)": clock.epochs[0] if clock.epochs else None,
+        "compile_s": {"epoch": clock.dispatch[0] if clock.dispatch else None,
+                      "evaluation": clock.eval_dispatch[0] if clock.eval_dispatch else None},
         "median_epoch_s": epoch_s,
-        "median_eval_s": float(np.median(clock.evals[1:] or clock.evals)) if clock.evals else None,
+        "median_eval_s": float(np.median(clock.evals)) if clock.evals else None,
         "env_steps_per_s_all_members": (trainer.steps_per_epoch * members / epoch_s
                                         if epoch_s else None),
         "peak_device_gib": _peak_gib(),

@@ -8,6 +8,7 @@ A sweep file (YAML) names the members::
       beta: [0.05, 0.1]
     config:                        # TrainConfig fields; static, so one value each
       num_envs: 256
+      env_overrides: {speed: 0.5}  # the env's own config fields (envs_mjx.make)
 
 Every member is one (algo, hyper combination, seed); its label is
 ``<algo>[-<field><value>...]-s<seed>``. Structural settings cannot vary inside one
@@ -42,6 +43,11 @@ class Population:
     labels: list[str]
 
 
+def _as_tuples(value: Any) -> Any:
+    """YAML lists (at any depth) as tuples, so env config values stay hashable."""
+    return tuple(_as_tuples(v) for v in value) if isinstance(value, list) else value
+
+
 def _fmt(value: Any) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value)
 
@@ -68,6 +74,12 @@ def parse_sweep(spec: dict, base: TrainConfig) -> list[Population]:
         raise ValueError(f"unknown config field(s) {sorted(bad)}; valid: {sorted(valid_config)}")
     periods = config_spec.pop("manager_period", base.manager_period)
     periods = list(periods) if isinstance(periods, list) else [periods]
+    if "env_overrides" in config_spec:
+        overrides = config_spec["env_overrides"]
+        if not isinstance(overrides, dict):
+            raise ValueError("config.env_overrides must be a mapping of env config fields")
+        config_spec["env_overrides"] = tuple(
+            (k, _as_tuples(v)) for k, v in sorted(overrides.items()))
     for name, value in config_spec.items():
         if isinstance(value, list) and name not in ("hidden", "mdn_hidden"):
             raise ValueError(

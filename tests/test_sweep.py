@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
 
@@ -71,3 +72,17 @@ def test_command_line_overrides_replace_sweep_entries():
     for bad in ("config=3", "seeds", "hyperbeta=1", "config.=1", "algo=[s3]"):
         with pytest.raises(ValueError, match="override"):
             apply_overrides(spec, [bad])
+
+
+def test_env_overrides_from_yaml_become_hashable_and_survive_the_config_record():
+    from s3jax.checkpoint import config_from_record, config_record
+
+    grid = [[1, 1, 1], [1, 0, 1], [1, 1, 1]]
+    [pop] = parse_sweep({"config": {"env_overrides": {"grid": grid, "start": [1, 1]}}}, BASE)
+    overrides = dict(pop.config.env_overrides)
+    assert overrides == {"grid": ((1, 1, 1), (1, 0, 1), (1, 1, 1)), "start": (1, 1)}
+    hash(pop.config)
+    record = json.loads(json.dumps(config_record(pop.config, pop.hypers, pop.labels)))
+    assert config_from_record(record)[0] == pop.config
+    with pytest.raises(ValueError, match="mapping"):
+        parse_sweep({"config": {"env_overrides": [["grid", grid]]}}, BASE)
