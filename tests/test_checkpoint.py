@@ -186,6 +186,22 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path):
     assert (summary["stopped"], summary["last_epoch"]) == ("completed", EPOCHS - 1)
 
 
+def test_time_budget_estimate_does_not_count_compile_as_epoch_time():
+    """The regression that stopped three GPU runs after one epoch: a 100 s compile and a
+    10 s epoch, 120 s into a 300 s budget, leave room for more epochs."""
+    from s3jax.run import _Clock
+
+    clock = _Clock(300.0, start=time.time() - 120.0, epochs=[10.0], dispatch=[100.0])
+    assert not clock.must_stop()  # ahead: epoch 10 + evaluation 10 + its compile 50 + saves 10
+    clock = _Clock(300.0, start=time.time() - 235.0, epochs=[10.0], dispatch=[100.0])
+    assert clock.must_stop()
+    # once an evaluation is timed, its compile is no longer pending
+    clock = _Clock(300.0, start=time.time() - 235.0, epochs=[10.0, 11.0, 9.0],
+                   dispatch=[100.0, 0.01, 0.01], evals=[5.0], saves=[2.0])
+    assert not clock.must_stop()  # 235 + 10 + 5 + 4 < 300
+    assert not _Clock(None, start=0.0, epochs=[1e9], dispatch=[1e9]).must_stop()
+
+
 # ----------------------------------------------------------------------------- 2. killed in a save
 def test_kill_during_save_keeps_previous_checkpoint(full, stopped, tmp_path, compile_cache):
     """SIGKILL inside orbax's commit of epoch 1: epoch 0 stays the latest, and resumes."""
