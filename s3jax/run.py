@@ -162,11 +162,11 @@ def run_population(
             ev, traj = trainer.evaluate_population(state, k, hyper)
             t_dispatched = time.time()
             metrics.update(jax.device_get(ev))
+            clock.evals.append(time.time() - t_dispatched)
+            clock.eval_dispatch.append(t_dispatched - t1)
             if eval_records and run_dir is not None:
                 write_eval_record(run_dir, epoch, labels, ev, traj,
                                   landing_moments(state, traj))
-            clock.evals.append(time.time() - t_dispatched)
-            clock.eval_dispatch.append(t_dispatched - t1)
             metrics["time/eval_s"] = np.full(len(seeds), time.time() - t1)
         metrics["time/epoch_s"] = np.full(len(seeds), dt)
         bad = _first_nonfinite(metrics)
