@@ -166,15 +166,20 @@ def record_trajectory(record: dict, index: int) -> dict[str, np.ndarray]:
 
 def record_landing_data(record: dict, index: int, manager_period: int) -> dict[str, np.ndarray]:
     """:func:`landing_data` of member ``index`` from a saved evaluation record."""
-    traj = record_trajectory(record, index)
+    return _landing(record_trajectory(record, index), manager_period,
+                    record["pred_mean"][index], record["pred_cov"][index])
+
+
+def _landing(traj: dict, manager_period: int, pred_mean, pred_cov) -> dict[str, np.ndarray]:
+    """Per-period landing data (see :func:`landing_data`), flattened over episodes."""
     e, periods, gd = traj["subgoals"].shape
-    ends = traj["positions"].reshape(e, periods, manager_period, gd)[:, :, -1]
+    ends = traj["positions"].reshape(e, periods, manager_period, gd)[:, :, -1]  # s_{t+c}
     return {
         "starts": traj["subgoal_starts"].reshape(-1, gd),
         "subgoals": traj["subgoals"].reshape(-1, gd),
         "landings": (ends - traj["subgoal_starts"]).reshape(-1, gd),
-        "pred_mean": np.asarray(record["pred_mean"][index]).reshape(-1, gd),
-        "pred_cov": np.asarray(record["pred_cov"][index]).reshape(-1, gd, gd),
+        "pred_mean": np.asarray(pred_mean).reshape(-1, gd),
+        "pred_cov": np.asarray(pred_cov).reshape(-1, gd, gd),
     }
 
 
@@ -377,19 +382,10 @@ def landing_data(loaded, key=0) -> dict[str, np.ndarray]:
     dimensions.
     """
     traj = eval_rollout(loaded, key)
-    c = loaded.config.manager_period
     e, periods, gd = traj["subgoals"].shape
-    ends = traj["positions"].reshape(e, periods, c, gd)[:, :, -1]  # s_{t+c}
     obs = traj["subgoal_obs"].reshape(e * periods, -1)
-    subgoals = traj["subgoals"].reshape(e * periods, gd)
-    mean, cov = cd.predictive_moments(loaded.mdn(obs, subgoals))
-    return {
-        "starts": traj["subgoal_starts"].reshape(-1, gd),
-        "subgoals": subgoals,
-        "landings": (ends - traj["subgoal_starts"]).reshape(-1, gd),
-        "pred_mean": np.asarray(mean),
-        "pred_cov": np.asarray(cov),
-    }
+    mean, cov = cd.predictive_moments(loaded.mdn(obs, traj["subgoals"].reshape(-1, gd)))
+    return _landing(traj, loaded.config.manager_period, mean, cov)
 
 
 def covariance_ellipse(mean, cov, n_std: float = 2.0, **style) -> Ellipse:

@@ -9,6 +9,8 @@ the device.
 from __future__ import annotations
 
 import dataclasses
+import datetime
+import json
 import time
 from pathlib import Path
 
@@ -16,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from s3jax import coarse_dynamics as cd
 from s3jax.checkpoint import (
     RunCheckpointer,
     check_compatible,
@@ -208,8 +211,6 @@ def make_landing_moments(trainer):
     The MDN's predicted mean and covariance of s_{t+c} - s_t at each evaluation manager
     step (s_t, g_t): what Fig. 5 draws over the landings.
     """
-    from s3jax import coarse_dynamics as cd
-
     def one(ts, traj):
         e, periods, gd = traj["subgoals"].shape
         obs = traj["subgoal_obs"].reshape(e * periods, -1)
@@ -275,7 +276,8 @@ class _Clock:
 
 
 def _peak_gib() -> float | None:
-    stats = jax.devices()[0].memory_stats() if hasattr(jax.devices()[0], "memory_stats") else None
+    device = jax.devices()[0]
+    stats = device.memory_stats() if hasattr(device, "memory_stats") else None
     peak = (stats or {}).get("peak_bytes_in_use")
     return None if peak is None else peak / 2**30
 
@@ -283,9 +285,6 @@ def _peak_gib() -> float | None:
 def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict],
                   clock: _Clock, stopped: str, last_epoch: int, start_epoch: int) -> dict:
     """``summary.json``: where and why the run stopped, timings, device, final evaluation."""
-    import datetime
-    import json
-
     device = jax.devices()[0]
     members = len(labels)
     epoch_s = float(np.median(clock.epochs)) if clock.epochs else None

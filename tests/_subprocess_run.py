@@ -17,6 +17,7 @@ Modes::
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -25,18 +26,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from s3jax.config import TrainConfig, algorithm_hyper  # noqa: E402
+from test_train import TINY  # noqa: E402  (tests/ is this script's directory)
 
-# 3 epochs of 50 steps x 8 envs; learning starts in epoch 0, the adjacency embedding
-# is retrained at the end of epoch 1 (800 states).
-CONFIG = TrainConfig(
-    env="pointmaze", algo="s3", total_env_steps=3 * 50 * 8, num_envs=8, manager_period=5,
-    hidden=(32, 32), batch_size=32, worker_buffer_size=4096, manager_buffer_size=1024,
-    learning_starts=100, mdn_hidden=(16,), mdn_components=2, cvar_samples=8,
-    adjacency_every=800, adjacency_train_steps=5, adjacency_batch=16,
-    worker_updates_per_step=0.05, manager_updates_per_step=0.25, mdn_updates_per_step=0.25,
-    num_eval_episodes=4,
-)
+from s3jax.config import algorithm_hyper  # noqa: E402
+
+# The shared tiny config, for 3 epochs of 50 steps x 8 envs; learning starts in epoch 0,
+# the adjacency embedding is retrained at the end of epoch 1 (800 states).
+CONFIG = dataclasses.replace(TINY, total_env_steps=3 * 50 * 8, num_eval_episodes=4)
 STEPS_PER_EPOCH = 50 * 8
 HYPERS = [algorithm_hyper("s3"), algorithm_hyper("hrac")]
 SEEDS = [0, 1]
