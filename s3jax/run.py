@@ -146,27 +146,31 @@ def run_population(
     stop = num_epochs if max_epochs is None else min(num_epochs, start_epoch + max_epochs)
     stopped = "completed" if stop == num_epochs else "max_epochs"
     epoch = start_epoch - 1
+
+    def eval_keys(epoch: int) -> jax.Array:
+        return jax.random.split(jax.random.fold_in(eval_key, epoch), len(seeds))
+
+    # Compile both programs before the first epoch, timed on their own: a jit call
+    # reuses the executable, so every epoch's and evaluation's wall time below is run
+    # time only (on GPU a scan's dispatch is not asynchronous, so dispatch and device
+    # wait cannot be told apart after the fact).
+    clock.time_compile("epoch", trainer.epoch_population, state, hyper, start_epoch)
+    clock.time_compile("evaluation", trainer.evaluate_population, state,
+                       eval_keys(start_epoch), hyper)
     for epoch in range(start_epoch, stop):
         t0 = time.time()
         state, metrics = trainer.epoch_population(state, hyper, epoch)
-        # Dispatch is asynchronous: the call returns once traced, compiled and enqueued,
-        # so the wait below is the epoch's device time, free of compilation.
-        t_dispatched = time.time()
         metrics = jax.device_get(metrics)
         dt = time.time() - t0
-        clock.epochs.append(time.time() - t_dispatched)
-        clock.dispatch.append(t_dispatched - t0)
+        clock.epochs.append(dt)
         steps_per_s = trainer.steps_per_epoch * len(seeds) / dt
         out_of_time = epoch < stop - 1 and clock.must_stop()
         is_eval = (epoch + 1) % config.eval_every == 0 or epoch == num_epochs - 1 or out_of_time
         if is_eval:
             t1 = time.time()
-            k = jax.random.split(jax.random.fold_in(eval_key, epoch), len(seeds))
-            ev, traj = trainer.evaluate_population(state, k, hyper)
-            t_dispatched = time.time()
+            ev, traj = trainer.evaluate_population(state, eval_keys(epoch), hyper)
             metrics.update(jax.device_get(ev))
-            clock.evals.append(time.time() - t_dispatched)
-            clock.eval_dispatch.append(t_dispatched - t1)
+            clock.evals.append(time.time() - t1)
             if eval_records and run_dir is not None:
                 write_eval_record(run_dir, epoch, labels, ev, traj,
                                   landing_moments(state, traj))
@@ -247,15 +251,20 @@ def write_eval_record(run_dir: Path, epoch: int, labels: list[str], metrics: dic
 
 @dataclasses.dataclass
 class _Clock:
-    """Wall-clock bookkeeping for ``time_budget_s``: epoch, evaluation and save times."""
+    """Wall-clock bookkeeping for ``time_budget_s``: compile, epoch, evaluation, save."""
 
     budget_s: float | None
     start: float = dataclasses.field(default_factory=time.time)
-    epochs: list[float] = dataclasses.field(default_factory=list)  # device time
-    evals: list[float] = dataclasses.field(default_factory=list)  # device time
+    compile: dict[str, float] = dataclasses.field(default_factory=dict)
+    epochs: list[float] = dataclasses.field(default_factory=list)
+    evals: list[float] = dataclasses.field(default_factory=list)
     saves: list[float] = dataclasses.field(default_factory=list)
-    dispatch: list[float] = dataclasses.field(default_factory=list)  # trace + compile
-    eval_dispatch: list[float] = dataclasses.field(default_factory=list)
+
+    def time_compile(self, name: str, jitted, *args) -> None:
+        """Trace and compile ``jitted`` for ``args`` (nothing runs) and record the time."""
+        t0 = time.time()
+        jitted.lower(*args).compile()
+        self.compile[name] = time.time() - t0
 
     @staticmethod
     def _typical(times: list[float]) -> float:
@@ -267,12 +276,10 @@ class _Clock:
             return False
         elapsed = time.time() - self.start
         epoch = self._typical(self.epochs)
-        # Until an evaluation ran, bound one (fewer envs, no updates) by an epoch, and its
-        # still pending compile by half the epoch's.
+        # Until an evaluation ran, bound one (fewer envs, no updates) by an epoch.
         evaluation = self._typical(self.evals) if self.evals else epoch
-        pending = 0.0 if self.evals else 0.5 * self.dispatch[0]
         save = self._typical(self.saves) or 5.0
-        return elapsed + epoch + evaluation + pending + 2 * save > self.budget_s
+        return elapsed + epoch + evaluation + 2 * save > self.budget_s
 
 
 def _peak_gib() -> float | None:
@@ -300,8 +307,8 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         "env_steps_per_member": int(np.asarray(history[-1]["env_steps"])[0]) if history else 0,
         "total_env_steps": trainer.config.total_env_steps,
         "wall_s": time.time() - clock.start,
-        "compile_s": {"epoch": clock.dispatch[0] if clock.dispatch else None,
-                      "evaluation": clock.eval_dispatch[0] if clock.eval_dispatch else None},
+        "compile_s": clock.compile,
+        "first_epoch_s": clock.epochs[0] if clock.epochs else None,
         "median_epoch_s": epoch_s,
         "median_eval_s": float(np.median(clock.evals)) if clock.evals else None,
         "env_steps_per_s_all_members": (trainer.steps_per_epoch * members / epoch_s

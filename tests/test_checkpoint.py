@@ -191,15 +191,32 @@ def test_time_budget_estimate_does_not_count_compile_as_epoch_time():
     10 s epoch, 120 s into a 300 s budget, leave room for more epochs."""
     from s3jax.run import _Clock
 
-    clock = _Clock(300.0, start=time.time() - 120.0, epochs=[10.0], dispatch=[100.0])
-    assert not clock.must_stop()  # ahead: epoch 10 + evaluation 10 + its compile 50 + saves 10
-    clock = _Clock(300.0, start=time.time() - 235.0, epochs=[10.0], dispatch=[100.0])
+    clock = _Clock(300.0, start=time.time() - 120.0, compile={"epoch": 100.0}, epochs=[10.0])
+    assert not clock.must_stop()  # 120 + epoch 10 + evaluation ~10 + saves 10 < 300
+    clock = _Clock(300.0, start=time.time() - 285.0, compile={"epoch": 100.0}, epochs=[10.0])
     assert clock.must_stop()
-    # once an evaluation is timed, its compile is no longer pending
-    clock = _Clock(300.0, start=time.time() - 235.0, epochs=[10.0, 11.0, 9.0],
-                   dispatch=[100.0, 0.01, 0.01], evals=[5.0], saves=[2.0])
-    assert not clock.must_stop()  # 235 + 10 + 5 + 4 < 300
-    assert not _Clock(None, start=0.0, epochs=[1e9], dispatch=[1e9]).must_stop()
+    # once an evaluation is timed, it replaces the epoch as its estimate
+    clock = _Clock(300.0, start=time.time() - 275.0, epochs=[10.0, 11.0, 9.0], evals=[5.0],
+                   saves=[2.0])
+    assert not clock.must_stop()  # 275 + 10 + 5 + 4 < 300
+    assert not _Clock(None, start=0.0, epochs=[1e9]).must_stop()
+
+
+def test_compile_is_timed_apart_from_the_epochs(tmp_path):
+    """``summary.json`` splits compile from run time: both programs are compiled before
+    the first epoch, so the first epoch costs about what later ones do."""
+    jax.config.update("jax_enable_compilation_cache", False)  # a real compile to time
+    try:
+        run_population(CONFIG, HYPERS[:1], SEEDS[:1], LABELS[:1], run_dir=tmp_path / "run",
+                       max_epochs=3, quiet=True, tensorboard=False)
+    finally:
+        jax.config.update("jax_enable_compilation_cache", True)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    compile_s = summary["compile_s"]
+    assert set(compile_s) == {"epoch", "evaluation"}
+    # a tiny CPU epoch is far cheaper than its compile, and the first no longer carries it
+    assert summary["first_epoch_s"] < 0.5 * compile_s["epoch"]
+    assert summary["first_epoch_s"] < 3 * summary["median_epoch_s"] + 1.0
 
 
 # ----------------------------------------------------------------------------- 2. killed in a save
