@@ -3,19 +3,24 @@
 #
 #   bash experiments/gpu_rows.sh "antmaze" 500                          # one task
 #   bash experiments/gpu_rows.sh "antmaze antpush antfall" 450 concurrent
+#   SWEEP=experiments/sweeps/horizon_gpu.yaml NAME=horizon \
+#     bash experiments/gpu_rows.sh "antmaze@5 antmaze@10 antmaze@20 antmaze@50 antmaze@100" 450 concurrent
+#
+# A job is TASK or TASK@C (C sets config.manager_period); its run is runs/TASK-NAME[-cC].
 #
 # Run from the repository root on the device (the run tool, carry [".whl"]): it installs
 # the wheels of ../shared/tools/gpu-wheels.sh from .whl/ when present. Each task is one
 # 15-member program (SWEEP, default experiments/sweeps/table1_gpu.yaml) stopped by
 # --time-budget-s. "sequential" (default) splits BUDGET seconds between the tasks;
 # "concurrent" gives each task the whole BUDGET, as processes sharing the GPU. Every run
-# directory, less checkpoints and TensorBoard, is packed into $OUT/<task>-table1.tgz.
+# directory, less checkpoints and TensorBoard, is packed into $OUT/<run>.tgz.
 # The device returns only a few files per call, hence one tarball per run.
 set -u
 tasks=${1:?tasks, e.g. "antmaze antpush"}
 budget=${2:?seconds}
 mode=${3:-sequential}
 sweep=${SWEEP:-experiments/sweeps/table1_gpu.yaml}
+name=${NAME:-table1}
 out=${OUT:?set OUT to the folder that comes back}
 wheels=${WHEELS:-.whl}  # WHEELS=none where the packages are installed already
 py=${PY:-python3}
@@ -37,24 +42,31 @@ date -u
 (while command -v nvidia-smi >/dev/null && sleep 20; do
    nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader >> "$out/smi.log"
  done) & monitor=$!
+run_name() {  # TASK[@C] -> TASK-NAME[-cC]
+  local task=${1%@*} c=; [[ $1 == *@* ]] && c=${1#*@}
+  echo "$task-$name${c:+-c$c}"
+}
 pids=()
-for task in $tasks; do
-  cmd=($py experiments/sweep.py --env "$task" --sweep "$sweep" --name "$task-table1"
-       --time-budget-s "$each" --checkpoint-every 1000 --no-buffers)
+for job in $tasks; do
+  task=${job%@*}; c=; [[ $job == *@* ]] && c=${job#*@}
+  run=$(run_name "$job")
+  cmd=($py experiments/sweep.py --env "$task" --sweep "$sweep" --name "$run"
+       --time-budget-s "$each" --checkpoint-every 1000 --no-buffers
+       ${c:+--set config.manager_period=$c})
   if [ "$mode" = concurrent ]; then
-    "${cmd[@]}" > "$out/$task.log" 2>&1 & pids+=($!)
+    "${cmd[@]}" > "$out/$run.log" 2>&1 & pids+=($!)
   else
-    "${cmd[@]}" > "$out/$task.log" 2>&1
+    "${cmd[@]}" > "$out/$run.log" 2>&1
   fi
 done
 [ ${#pids[@]} -gt 0 ] && wait "${pids[@]}"
 kill "$monitor" 2>/dev/null
 date -u
-for task in $tasks; do
-  run=runs/$task-table1
-  echo "== $task: $(grep -c . "$out/$task.log") log lines"
-  grep "^\[" "$out/$task.log" | tail -n 3
-  [ -d "$run" ] && tar czf "$out/$task-table1.tgz" -C runs --exclude checkpoints --exclude tb "$task-table1"
-  [ -f "$run/summary.json" ] && $py -c "
-import json, sys; d = json.load(open('$run/summary.json')); d.pop('final_eval', None); print(d)"
+for job in $tasks; do
+  run=$(run_name "$job")
+  echo "== $run: $(grep -c . "$out/$run.log") log lines"
+  grep "^\[" "$out/$run.log" | tail -n 3
+  [ -d "runs/$run" ] && tar czf "$out/$run.tgz" -C runs --exclude checkpoints --exclude tb "$run"
+  [ -f "runs/$run/summary.json" ] && $py -c "
+import json, sys; d = json.load(open('runs/$run/summary.json')); d.pop('final_eval', None); print(d)"
 done
