@@ -238,8 +238,13 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     flags = "" if config.eulerdamp else '<flag eulerdamp="disable"/>'
 
     statics = []
-    # Floor: ant only when pruned (blocks rest on platforms or slide with frictionloss).
-    floor_aff = ANT_BIT if pruned else ANT_BIT | sum(block_bits)
+    # Floor, when pruned: the ant, and the blocks that can fall (a z joint). A fallen
+    # block held by its slide limit alone sinks 0.7 under the ant (the soft limit on a
+    # 1 g body); the floor holds it flush, as in HIRO. A block without a z joint slides
+    # with frictionloss instead (README: "Blocks").
+    falling = [bit for bit, b in zip(block_bits, layout.blocks, strict=True)
+               if "z" in b.slide_ranges]
+    floor_aff = ANT_BIT | sum(falling if pruned else block_bits)
     statics.append(
         f'<geom name="floor" type="plane" size="40 40 40" pos="0 0 0" contype="0" '
         f'conaffinity="{floor_aff}" rgba="0.8 0.9 0.8 1"/>'

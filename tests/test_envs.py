@@ -310,6 +310,98 @@ def test_antfall_block_fills_chasm_flush():
     assert d.xpos[block][2] + half_z == pytest.approx(4.0, abs=0.05)  # and stays there
 
 
+# A path a 12 N horizontal pull on the torso (about the ant's floor friction) drags the
+# ant along in AntFall: to the block's south face, north pushing the block into the
+# chasm, across on it, then west to the goal on the far platform. (target xy, steps)
+# The push lasts until the block sits at its slide limit and drops (about 300 steps).
+ANTFALL_PATH = (((8.0, 2.0), 200), ((8.0, 11.0), 300), ((8.0, 16.0), 200),
+                ((8.0, 22.0), 200), ((0.0, 27.0), 300))
+DRAG_N = 12.0
+
+
+def drag_force(xy: np.ndarray, vel: np.ndarray, target, fmax: float = DRAG_N) -> np.ndarray:
+    """A PD pull of the torso towards ``target``, capped at ``fmax`` newtons."""
+    f = 20.0 * (np.asarray(target) - xy) - 8.0 * vel
+    n = np.linalg.norm(f)
+    return f * (fmax / n) if n > fmax else f
+
+
+def drag_c(m, d, path) -> np.ndarray:
+    """Drag the ant along ``path`` in C MuJoCo; returns the torso z of every control step."""
+    torso, zs = m.body("torso").id, []
+    for target, steps in path:
+        for _ in range(steps):
+            d.xfrc_applied[torso, :2] = drag_force(d.qpos[:2], d.qvel[:2], target)
+            mujoco.mj_step(m, d, nstep=5)
+            zs.append(d.qpos[2])
+    return np.asarray(zs)
+
+
+def test_antfall_is_solvable_by_a_dragged_ant():
+    """Issue 5's check that AntFall can be solved at this physics: pushed in, the block
+    carries the ant across the chasm to within the success radius of the eval goal."""
+    env = envs_mjx.make("antfall")
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    zs = drag_c(m, d, ANTFALL_PATH)
+    assert d.qpos[15] == pytest.approx(8.0, abs=0.05)  # block slid over the chasm
+    assert d.qpos[16] == pytest.approx(-4.0, abs=0.05)  # dropped, top flush at z = 4
+    assert zs.min() > 3.8  # never fell: the ant crossed at platform height
+    distance = np.linalg.norm(d.qpos[:3] - np.asarray(env.eval_goal))
+    assert distance < env.success_radius, distance
+
+
+def test_antfall_needs_the_block():
+    """The same pull straight north across the chasm drops the ant in: no success."""
+    env = envs_mjx.make("antfall")
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    zs = drag_c(m, d, (((0.0, 27.0), 500),))
+    assert zs.min() < 1.5  # in the chasm, 4 below the platforms
+    assert np.linalg.norm(d.qpos[:3] - np.asarray(env.eval_goal)) > env.success_radius
+
+
+def test_antfall_fallen_block_carries_the_ant():
+    """The regression behind the solvability check: held by its slide limit alone, the
+    1 g block sank 0.7 under the ant and left it in a pit; the floor now holds it flush."""
+    m = envs_mjx.make("antfall").mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    d.qpos[15:17] = [8.0, -4.0]  # block fallen into the chasm
+    d.qpos[:3] = [8.0, 16.0, 4.8]  # ant dropped onto it
+    mujoco.mj_step(m, d, nstep=5 * 100)
+    assert d.qpos[16] == pytest.approx(-4.0, abs=0.03)
+    assert d.qpos[2] > 4.2
+
+
+@pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
+def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
+    """The dragged-ant path of the C test, in the MJX env itself (its compiled step):
+    the env's own success metric turns on at the eval goal."""
+    env = compiled.env
+    keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
+    state = compiled.reset(keys)
+    state = state.replace(info={**state.info, "goal": jnp.broadcast_to(env.eval_goal, (BATCH, 3))})
+    torso = env.mj_model.body("torso").id
+    zero = jnp.zeros((BATCH, env.action_size))
+    min_z = np.inf
+    for target, steps in ANTFALL_PATH:
+        for _ in range(steps):
+            data = state.pipeline_state
+            qpos, qvel = np.asarray(data.qpos), np.asarray(data.qvel)
+            force = np.stack([drag_force(qpos[i, :2], qvel[i, :2], target) for i in range(BATCH)])
+            xfrc = np.zeros(data.xfrc_applied.shape, np.float32)
+            xfrc[:, torso, :2] = force
+            state = compiled.step(state.replace(pipeline_state=data.replace(xfrc_applied=xfrc)), zero)
+            min_z = min(min_z, float(np.asarray(state.pipeline_state.qpos[:, 2]).min()))
+    qpos = np.asarray(state.pipeline_state.qpos)
+    np.testing.assert_allclose(qpos[:, 16], -4.0, atol=0.05)  # every block fell in flush
+    assert min_z > 3.8
+    np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
+
+
 def test_antfall_ant_falls_into_chasm():
     m = envs_mjx.make("antfall").mj_model
     d = mujoco.MjData(m)
