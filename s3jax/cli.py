@@ -113,9 +113,9 @@ def trainer_summary(config: TrainConfig, members: int, run_dir: Path) -> None:
         f"env={config.env} algo={config.algo} members={members} num_envs={n} c={c} "
         f"steps={config.total_env_steps:,} time_limit={config.time_limit}\n"
         f"UTD: worker {config.worker_updates_per_period()} grad steps per {c * n} transitions "
-        f"({config.worker_updates_per_period() / (c * n):.3f}/step, batch {config.batch_size}); "
+        f"({config.worker_updates_per_period() / (c * n):.3f}/step, batch {config.worker_batch()}); "
         f"manager {config.manager_updates_per_period()} per {n} manager transitions "
-        f"({config.manager_updates_per_period() / n:.3f}); MDN {config.mdn_updates_per_period()}"
+        f"({config.manager_updates_per_period() / n:.3f}, batch {config.batch_size}); MDN {config.mdn_updates_per_period()}"
         f" per {n}\nrun dir: {run_dir}",
         flush=True,
     )

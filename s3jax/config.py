@@ -162,6 +162,9 @@ class TrainConfig:
     period collects c*N worker and N manager transitions, after which
     ``round(worker_updates_per_step * c * N)`` worker and
     ``round(manager_updates_per_step * N)`` manager gradient steps run in order.
+    ``worker_batch_size`` (default: ``batch_size``) sizes the worker's minibatch alone:
+    on a GPU a small step is latency-bound, so fewer steps at a larger batch can sample
+    as many transitions in less time (a reduced setting; its speed is not yet measured).
     """
 
     env: str = "antpush"
@@ -173,6 +176,7 @@ class TrainConfig:
     manager_period: int = 10
     hidden: tuple[int, ...] = (300, 300)
     batch_size: int = 128
+    worker_batch_size: int | None = None
     worker_buffer_size: int = 200_000
     manager_buffer_size: int = 200_000
     worker_updates_per_step: float = 1.0
@@ -225,10 +229,13 @@ class TrainConfig:
             raise ValueError("learning_starts and adjacency_train_steps must be >= 0")
         if any(h < 1 for h in self.hidden + self.mdn_hidden):
             raise ValueError("hidden layer sizes must be >= 1")
-        for name in ("worker_buffer_size", "manager_buffer_size"):
-            if self.batch_size > getattr(self, name):
+        if self.worker_batch_size is not None and self.worker_batch_size < 1:
+            raise ValueError(f"worker_batch_size must be >= 1, got {self.worker_batch_size}")
+        for name, batch in (("worker_buffer_size", self.worker_batch()),
+                            ("manager_buffer_size", self.batch_size)):
+            if batch > getattr(self, name):
                 raise ValueError(
-                    f"batch_size {self.batch_size} is larger than {name} {getattr(self, name)}"
+                    f"batch size {batch} is larger than {name} {getattr(self, name)}"
                 )
         if self.adjacency_batch > self.worker_buffer_size:
             raise ValueError("adjacency_batch is larger than the worker buffer")
@@ -258,6 +265,10 @@ class TrainConfig:
 
     def num_epochs(self, episode_length: int) -> int:
         return max(1, self.total_env_steps // self.steps_per_epoch(episode_length))
+
+    def worker_batch(self) -> int:
+        """The worker's minibatch: ``worker_batch_size``, or ``batch_size`` when unset."""
+        return self.batch_size if self.worker_batch_size is None else self.worker_batch_size
 
     def worker_updates_per_period(self) -> int:
         return max(1, round(self.worker_updates_per_step * self.manager_period * self.num_envs))

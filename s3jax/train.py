@@ -198,7 +198,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         def one(state, xs):
             k, i = xs
             k_s, k_u = jax.random.split(k)
-            batch = replay_sample(buffer, k_s, config.batch_size)
+            batch = replay_sample(buffer, k_s, config.worker_batch())
             state, metrics = td3_update(
                 worker_nets, state, batch, k_u, hp, update_actor=(i % config.actor_delay) == 0
             )
@@ -351,7 +351,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             )
             manager_buffer = replay_add(ts.manager_buffer, manager_tr)
             update_count = global_episode * periods + m
-            learning = steps_after >= jnp.maximum(config.learning_starts, config.batch_size)
+            learning = steps_after >= max(config.learning_starts, config.batch_size,
+                                          config.worker_batch())
             agent, learn_metrics = jax.lax.cond(
                 learning,
                 lambda a: learn(a, (worker_buffer, manager_buffer), k_learn, hyper, update_count),

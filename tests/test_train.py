@@ -90,6 +90,8 @@ def test_evaluation_protocols(population):
         ({"manager_period": 7}, "divide"),
         ({"num_envs": -1}, "num_envs"),
         ({"batch_size": 10_000}, "larger than"),
+        ({"worker_batch_size": 10_000}, "larger than worker_buffer_size"),
+        ({"worker_batch_size": 0}, "worker_batch_size"),
         ({"algo": "ppo"}, "unknown algorithm"),
         ({"time_limit": "sometimes"}, "time_limit"),
     ],
@@ -97,6 +99,28 @@ def test_evaluation_protocols(population):
 def test_bad_config_is_rejected_before_compilation(change, message):
     with pytest.raises(ValueError, match=message):
         make_train(dataclasses.replace(TINY, **change), env=PointMaze())
+
+
+def test_worker_batch_size_sets_only_the_worker_minibatch(monkeypatch):
+    """``worker_batch_size`` (fewer, larger worker steps) reaches the worker's sampler
+    and nothing else; unset, every level samples ``batch_size``."""
+    import s3jax.train as train_module
+
+    sizes = []
+    real = train_module.replay_sample
+    monkeypatch.setattr(train_module, "replay_sample",
+                        lambda buffer, key, n: sizes.append((buffer.data.__class__.__name__, n))
+                        or real(buffer, key, n))
+    for worker_batch, expect in ((None, 32), (96, 96)):
+        sizes.clear()
+        config = dataclasses.replace(TINY, worker_batch_size=worker_batch)
+        trainer = make_train(config, env=PointMaze())
+        hyper = stack_hypers([algorithm_hyper("s3")])
+        state = jax.eval_shape(trainer.init_population, jax.random.PRNGKey(0)[None], hyper)
+        jax.eval_shape(trainer.epoch_population, state, hyper, 0)  # traces, runs nothing
+        by_item = dict(sizes)
+        assert by_item.pop("TD3Batch") == expect, sizes
+        assert set(by_item.values()) == {32}, sizes  # manager and MDN keep batch_size
 
 
 def test_bad_hyper_and_env_are_rejected():
