@@ -37,12 +37,13 @@ VARIANTS: dict[str, dict] = {
     "euler": dict(integrator="euler", iterations=100, ls_iterations=50),
     "euler, eulerdamp off": dict(integrator="euler", iterations=100, ls_iterations=50, eulerdamp=False),
     "implicitfast": dict(integrator="implicitfast", iterations=100, ls_iterations=50),
-    "euler, iterations 4 ls 8": dict(integrator="euler"),
-    "rk4, iterations 4 ls 8": dict(integrator="rk4"),
+    "euler, iterations 4 ls 8": dict(integrator="euler", iterations=4, ls_iterations=8),
+    "rk4, iterations 4 ls 8": dict(integrator="rk4", iterations=4, ls_iterations=8),
     "euler, iterations 1 ls 4": dict(integrator="euler", iterations=1, ls_iterations=4),
     "euler, iterations 10 ls 10": dict(integrator="euler", iterations=10, ls_iterations=10),
     "euler, iterations 20 ls 10": dict(integrator="euler", iterations=20, ls_iterations=10),
-    "euler, iter 4 ls 8, frictionless walls": dict(integrator="euler", frictionless_walls=True),
+    "euler, iter 4 ls 8, frictionless walls": dict(integrator="euler", iterations=4,
+                                                   ls_iterations=8, frictionless_walls=True),
     "rk4, HIRO-literal contacts": dict(integrator="rk4", iterations=100, ls_iterations=50, contacts="hiro"),
 }
 
