@@ -7,6 +7,9 @@
 #     bash experiments/gpu_rows.sh "antmaze@5 antmaze@10 antmaze@20 antmaze@50 antmaze@100" 450 concurrent
 #
 # A job is TASK or TASK@C (C sets config.manager_period); its run is runs/TASK-NAME[-cC].
+# EXTRA holds more sweep.py arguments for every job, e.g.
+#   EXTRA="--set config.worker_updates_per_step=0.1 --set config.worker_batch_size=640"
+# (split on spaces: write a YAML value without them, e.g. {"iterations":4,"ls_iterations":8}).
 #
 # Run from the repository root on the device (the run tool, carry [".whl"]): it installs
 # the wheels of ../shared/tools/gpu-wheels.sh from .whl/ when present. Each task is one
@@ -52,7 +55,7 @@ for job in $tasks; do
   run=$(run_name "$job")
   cmd=($py experiments/sweep.py --env "$task" --sweep "$sweep" --name "$run"
        --time-budget-s "$each" --checkpoint-every 1000 --no-buffers
-       ${c:+--set config.manager_period=$c})
+       ${c:+--set config.manager_period=$c} ${EXTRA:-})
   if [ "$mode" = concurrent ]; then
     "${cmd[@]}" > "$out/$run.log" 2>&1 & pids+=($!)
   else
