@@ -9,6 +9,9 @@ gradient step by difference, from which a 5M-step run at the SPEC UTD is extrapo
 
     python experiments/bench_train.py --envs antpush --members 1,15 --num-envs 256 \
         --worker-utd 0.01,0.04
+
+``--set FIELD=VALUE`` (repeatable, YAML values) sets a ``TrainConfig`` field for every
+row, e.g. ``--set worker_batch_size=640 --set 'env_overrides={iterations: 4}'``.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from s3jax.config import TrainConfig, algorithm_hyper, stack_hypers
+from s3jax.sweep import apply_overrides, parse_sweep
 from s3jax.train import make_train
 
 ALGOS = ("hiro", "hrac", "s3")
@@ -91,9 +95,14 @@ def main() -> None:
     p.add_argument("--num-envs", default="256")
     p.add_argument("--worker-utd", default="0.01,0.04")
     p.add_argument("--batch-size", type=int, default=128)
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="a TrainConfig field for every row (YAML value); repeatable")
     p.add_argument("--out", default="bench_train.md")
     a = p.parse_args()
     base = TrainConfig(batch_size=a.batch_size, learning_starts=0)
+    if a.set:  # validated and converted as a sweep file's config section would be
+        spec = apply_overrides({}, [f"config.{s}" for s in a.set])
+        base = parse_sweep(spec, base)[0].config
     rows = []
     for env_name in a.envs.split(","):
         for members in [int(x) for x in a.members.split(",")]:
@@ -105,7 +114,9 @@ def main() -> None:
     dev = jax.devices()[0]
     lines = [
         f"{datetime.date.today()}, {dev.platform} ({dev.device_kind}), jax {jax.__version__}, "
-        f"batch {a.batch_size}, manager and MDN 1 step per manager transition",
+        f"batch {a.batch_size}, worker batch {base.worker_batch()}, manager and MDN "
+        f"{base.manager_updates_per_step:g} / {base.mdn_updates_per_step:g} steps per manager "
+        f"transition" + (f"; --set {' '.join(a.set)}" if a.set else ""),
         "",
         "| env | P | N/member | worker UTD | worker steps/episode | compile s | epoch s "
         "| env steps/s (all members) | env-only s | overhead | peak GiB |",
