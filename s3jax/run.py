@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
+import os
 import time
 from pathlib import Path
 
@@ -300,6 +301,9 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "device": f"{device.platform} ({device.device_kind})",
         "jax": jax.__version__,
+        # what sets float32 matmul arithmetic (JAX's default allows TF32 on recent GPUs)
+        "matmul_precision": str(jax.config.jax_default_matmul_precision),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "stopped": stopped,
         "epochs_run": len(clock.epochs),
         "first_epoch": start_epoch,
