@@ -148,8 +148,8 @@ def run_population(
     stopped = "completed" if stop == num_epochs else "max_epochs"
     epoch = start_epoch - 1
 
-    def eval_keys(epoch: int) -> jax.Array:
-        return jax.random.split(jax.random.fold_in(eval_key, epoch), len(seeds))
+    def eval_keys(at_epoch: int) -> jax.Array:
+        return jax.random.split(jax.random.fold_in(eval_key, at_epoch), len(seeds))
 
     # Compile both programs before the first epoch, timed on their own: a jit call
     # reuses the executable, so every epoch's and evaluation's wall time below is run
