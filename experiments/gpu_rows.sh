@@ -45,13 +45,11 @@ date -u
 (while command -v nvidia-smi >/dev/null && sleep 20; do
    nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader >> "$out/smi.log"
  done) & monitor=$!
-run_name() {  # TASK[@C] -> TASK-NAME[-cC]
-  local task=${1%@*} c=; [[ $1 == *@* ]] && c=${1#*@}
-  echo "$task-$name${c:+-c$c}"
-}
+period() { [[ $1 == *@* ]] && echo "${1#*@}"; }  # TASK[@C] -> C or nothing
+run_name() { local c; c=$(period "$1"); echo "${1%@*}-$name${c:+-c$c}"; }
 pids=()
 for job in $tasks; do
-  task=${job%@*}; c=; [[ $job == *@* ]] && c=${job#*@}
+  task=${job%@*}; c=$(period "$job")
   run=$(run_name "$job")
   cmd=($py experiments/sweep.py --env "$task" --sweep "$sweep" --name "$run"
        --time-budget-s "$each" --checkpoint-every 1000 --no-buffers

@@ -25,7 +25,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from s3jax.config import Hyper, TrainConfig
+from s3jax.config import Hyper, TrainConfig, env_overrides_from
 
 # Fields a resumed run may change without invalidating the saved state.
 RESUMABLE_FIELDS = ("total_env_steps", "eval_every", "num_eval_episodes")
@@ -48,8 +48,7 @@ def config_from_record(record: dict) -> tuple[TrainConfig, list[Hyper], list[str
     for name in ("hidden", "mdn_hidden"):
         raw[name] = tuple(raw[name])
     # JSON turned tuples (a PointMaze grid, say) into lists: back to the config's tuples.
-    as_tuples = lambda v: tuple(map(as_tuples, v)) if isinstance(v, list) else v  # noqa: E731
-    raw["env_overrides"] = tuple((k, as_tuples(v)) for k, v in raw["env_overrides"])
+    raw["env_overrides"] = env_overrides_from(raw["env_overrides"])
     return TrainConfig(**raw), [Hyper(**h) for h in record["hypers"]], list(record["labels"])
 
 

@@ -151,6 +151,17 @@ def stack_hypers(hypers: list[Hyper]) -> HyperArrays:
     )
 
 
+def env_overrides_from(items) -> tuple[tuple[str, Any], ...]:
+    """``TrainConfig.env_overrides`` from a mapping or (name, value) pairs (a YAML sweep,
+    a JSON run record): sorted pairs, lists turned into tuples at any depth, so the
+    static config stays hashable."""
+    def as_tuples(value: Any) -> Any:
+        return tuple(map(as_tuples, value)) if isinstance(value, list) else value
+
+    pairs = items.items() if isinstance(items, dict) else items
+    return tuple(sorted(((k, as_tuples(v)) for k, v in pairs), key=lambda kv: kv[0]))
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Static structure of a run. Changing any field recompiles.

@@ -437,9 +437,10 @@ def landing_states(run_dir: str | Path, member: int | str | None = None,
     record = read_config(run_dir)
     env = record["config"]["env"]
     panels = []
+    if records:
+        index, label = member_index(run_dir, member)
     for ep in epochs:
         if records:
-            index, label = member_index(run_dir, member)
             d = record_landing_data(read_eval_record(run_dir, ep), index,
                                     int(record["config"]["manager_period"]))
         else:
@@ -560,6 +561,7 @@ def subgoal_trajectories(run_dirs_or_members, n: int = 50, key=0,
     ``num_eval_episodes`` runs).
     """
     import s3jax
+    from s3jax.checkpoint import config_from_record
     from s3jax.train import make_env
 
     items = [run_dirs_or_members] if isinstance(run_dirs_or_members, str | Path) \
@@ -568,8 +570,6 @@ def subgoal_trajectories(run_dirs_or_members, n: int = 50, key=0,
     panels = []
     for run_dir, member in members:
         if _use_records(run_dir, source):
-            from s3jax.checkpoint import config_from_record
-
             index, label = member_index(run_dir, member)
             rec = read_eval_record(run_dir)
             config = config_from_record(read_config(run_dir))[0]

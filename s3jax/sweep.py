@@ -30,7 +30,14 @@ import jax
 import jax.numpy as jnp
 import yaml
 
-from s3jax.config import ALGORITHMS, Hyper, TrainConfig, algorithm_hyper, stack_hypers
+from s3jax.config import (
+    ALGORITHMS,
+    Hyper,
+    TrainConfig,
+    algorithm_hyper,
+    env_overrides_from,
+    stack_hypers,
+)
 
 SWEEP_KEYS = ("algos", "seeds", "hyper", "config")
 
@@ -41,11 +48,6 @@ class Population:
     hypers: list[Hyper]
     seeds: list[int]
     labels: list[str]
-
-
-def _as_tuples(value: Any) -> Any:
-    """YAML lists (at any depth) as tuples, so env config values stay hashable."""
-    return tuple(_as_tuples(v) for v in value) if isinstance(value, list) else value
 
 
 def _fmt(value: Any) -> str:
@@ -78,8 +80,7 @@ def parse_sweep(spec: dict, base: TrainConfig) -> list[Population]:
         overrides = config_spec["env_overrides"]
         if not isinstance(overrides, dict):
             raise ValueError("config.env_overrides must be a mapping of env config fields")
-        config_spec["env_overrides"] = tuple(
-            (k, _as_tuples(v)) for k, v in sorted(overrides.items()))
+        config_spec["env_overrides"] = env_overrides_from(overrides)
     for name, value in config_spec.items():
         if isinstance(value, list) and name not in ("hidden", "mdn_hidden"):
             raise ValueError(
