@@ -16,8 +16,9 @@
 # 15-member program (SWEEP, default experiments/sweeps/table1_gpu.yaml) stopped by
 # --time-budget-s. "sequential" (default) splits BUDGET seconds between the tasks;
 # "concurrent" gives each task the whole BUDGET, as processes sharing the GPU. Every run
-# directory, less checkpoints and TensorBoard, is packed into $OUT/<run>.tgz.
-# The device returns only a few files per call, hence one tarball per run.
+# directory, less checkpoints, TensorBoard and all but the last two evaluation records,
+# is packed with its log (train.log) into $OUT/<run>.tgz: the device returns at most 8
+# files of 16 MiB, hence one tarball per run.
 set -u
 tasks=${1:?tasks, e.g. "antmaze antpush"}
 budget=${2:?seconds}
@@ -67,7 +68,15 @@ for job in $tasks; do
   run=$(run_name "$job")
   echo "== $run: $(grep -c . "$out/$run.log") log lines"
   grep "^\[" "$out/$run.log" | tail -n 3
-  [ -d "runs/$run" ] && tar czf "$out/$run.tgz" -C runs --exclude checkpoints --exclude tb "$run"
+  grep -i "error" "$out/$run.log" | tail -n 3
+  if [ -d "runs/$run" ]; then
+    mv "$out/$run.log" "runs/$run/train.log"
+    # the device returns 8 files of 16 MiB at most: no checkpoints, TensorBoard or older
+    # evaluation records (each holds every member's episodes), the log inside the tarball
+    (cd runs && { find "$run" \( -path "$run/checkpoints" -o -path "$run/tb" -o -path "$run/eval" \) \
+        -prune -o -type f -print; ls "$run"/eval/*.npz 2>/dev/null | tail -n 2; } \
+      | tar czf "$out/$run.tgz" -T -)
+  fi
   [ -f "runs/$run/summary.json" ] && $py -c "
 import json, sys; d = json.load(open('runs/$run/summary.json')); d.pop('final_eval', None); print(d)"
 done
