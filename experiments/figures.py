@@ -5,7 +5,8 @@
 (``make figures RUN=runs/<name>``.) Writes, under ``--out``:
 
 * ``fig3_learning_curves.png``: every run's members, one panel per task.
-* ``fig4_steps_to_finish_vs_c.png``: steps to finish against each run's manager period c.
+* ``fig4_steps_to_finish_vs_c.png``: steps to finish against each run's manager period c
+  (``--horizon-metric eval/final_distance`` adds ``fig4_final_distance_vs_c.png``).
 * ``fig5_landing_states_<run>_<label>.png`` per run: its first S3 member (``--member``
   to choose), at its saved checkpoints (``--epochs`` to choose), or, for a run whose
   checkpoints stayed on another machine, at the evaluations saved in ``<run>/eval``.
@@ -39,6 +40,9 @@ def main(argv: list[str] | None = None) -> list[Path]:
     parser.add_argument("--n", type=int, default=50, help="Fig. 6 evaluation runs per panel")
     parser.add_argument("--seed", type=int, default=0, help="evaluation key")
     parser.add_argument("--dpi", type=int, default=130)
+    parser.add_argument("--horizon-metric", nargs="*", default=[],
+                        help="Fig. 4 also against these logged metrics, e.g. "
+                             "eval/final_distance: fig4_<metric>_vs_c.png")
     args = parser.parse_args(argv)
     for run in args.runs:
         if not (run / "config.json").exists():
@@ -62,6 +66,9 @@ def main(argv: list[str] | None = None) -> list[Path]:
     if logged:
         save(figures.learning_curves(logged), "fig3_learning_curves.png")
         save(figures.steps_to_finish_vs_c(logged), "fig4_steps_to_finish_vs_c.png")
+        for metric in args.horizon_metric:
+            save(figures.steps_to_finish_vs_c(logged, metric=metric),
+                 f"fig4_{metric.rsplit('/', 1)[-1]}_vs_c.png")
     by_env = defaultdict(list)
     for run in args.runs:
         by_env[figures.read_config(run)["config"]["env"]].append(run)

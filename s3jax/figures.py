@@ -311,13 +311,23 @@ def horizon_stats(run_dirs: Iterable[str | Path], metric: str = "eval/steps_to_f
     return stats
 
 
-def steps_to_finish_vs_c(run_dirs: Iterable[str | Path], last: int = 1) -> Figure:
+HORIZON_LABELS = {
+    "eval/steps_to_finish": "eval steps to finish (episode length if never)",
+    "eval/final_distance": "eval distance to the goal at the last step",
+    "train/success_any": "training-episode success (random goals)",
+}
+
+
+def steps_to_finish_vs_c(run_dirs: Iterable[str | Path], last: int = 1,
+                         metric: str = "eval/steps_to_finish") -> Figure:
     """Fig. 4: average evaluation steps to finish vs manager period c, mean +- SEM.
 
-    Algorithms sharing a c are drawn a few percent apart on the log axis so their error
-    bars stay apart; ``fig.s3jax_data`` holds the exact c values.
+    ``metric`` plots another logged quantity against c the same way, e.g.
+    ``eval/final_distance`` for runs too short for any episode to finish. Algorithms
+    sharing a c are drawn a few percent apart on the log axis so their error bars stay
+    apart; ``fig.s3jax_data`` holds the exact c values.
     """
-    stats = horizon_stats(list(run_dirs), last=last)
+    stats = horizon_stats(list(run_dirs), metric=metric, last=last)
     envs = sorted({env for env, _ in stats})
     fig = Figure(figsize=(4.8 * len(envs), 3.6), layout="constrained")
     axes = fig.subplots(1, len(envs), squeeze=False)[0]
@@ -337,12 +347,13 @@ def steps_to_finish_vs_c(run_dirs: Iterable[str | Path], last: int = 1) -> Figur
         ax.set_xticks(sorted(cs), [str(c) for c in sorted(cs)])
         ax.minorticks_off()
         ax.set_xlabel("manager period c")
-        ax.set_ylabel("eval steps to finish (episode length if never)")
+        ax.set_ylabel(HORIZON_LABELS.get(metric, metric))
         ax.set_title(env)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     what = "final evaluation" if last == 1 else f"mean of the last {last} evaluations"
-    fig.suptitle(f"Steps to finish vs c: mean +- SEM over seeds ({what})", fontsize=10)
+    name = "Steps to finish" if metric == "eval/steps_to_finish" else metric
+    fig.suptitle(f"{name} vs c: mean +- SEM over seeds ({what})", fontsize=10)
     fig.s3jax_data = stats
     return fig
 

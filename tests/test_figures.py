@@ -173,6 +173,13 @@ def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
     np.testing.assert_allclose([seg[:, 1] for seg in segs],
                                np.stack([s["mean"] - s["sem"], s["mean"] + s["sem"]], 1))
 
+    # another metric against c: the same grouping of that metric's final values
+    dist = figures.steps_to_finish_vs_c([run_dir, other], metric="eval/final_distance")
+    want = statistics.fmean(float(r["eval/final_distance"]) for r in _csv_rows(run_dir)
+                            if int(r["epoch"]) == EPOCHS - 1 and r["label"].startswith("s3"))
+    assert dist.s3jax_data[("pointmaze", "s3")]["mean"][0] == pytest.approx(want)
+    assert dist.axes[0].get_ylabel() == figures.HORIZON_LABELS["eval/final_distance"]
+
 
 def test_rollout_replays_evaluate(run_dir):
     """figures' rollout (which also keeps the full s_t for the MDN) = LoadedRun.evaluate."""
