@@ -1,0 +1,75 @@
+"""``experiments/gpu_rows.sh``, the one command behind each GPU row of docs/results.md,
+run on the CPU at PointMaze size: it names runs ``TASK-NAME[-cC]``, sets c from
+``TASK@C``, and packs each run into one tarball the device can return (at most 8 files
+of 16 MiB): the log, metrics and records, no checkpoints or TensorBoard, and only the
+last two evaluation records."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+SWEEP = """
+algos: [s3]
+seeds: [0]
+config:
+  num_envs: 8
+  manager_period: 5
+  hidden: [32, 32]
+  batch_size: 32
+  worker_buffer_size: 4096
+  manager_buffer_size: 1024
+  learning_starts: 100
+  mdn_hidden: [16]
+  mdn_components: 2
+  cvar_samples: 8
+  adjacency_every: 800
+  adjacency_train_steps: 5
+  adjacency_batch: 16
+  worker_updates_per_step: 0.05
+  manager_updates_per_step: 0.25
+  mdn_updates_per_step: 0.25
+  num_eval_episodes: 8
+  eval_every: 1
+"""
+
+
+def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
+    sweep = tmp_path / "tiny.yaml"
+    sweep.write_text(SWEEP)
+    (tmp_path / "experiments").symlink_to(REPO / "experiments")  # runs/ lands in tmp_path
+    out = tmp_path / "out"
+    out.mkdir()
+    env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": sys.executable,
+           "SWEEP": str(sweep), "NAME": "t", "EXTRA": "--steps 1200",  # 3 epochs of 400
+           "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze pointmaze@10", "400",
+         "concurrent"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    returned = sorted(p.name for p in out.iterdir() if p.name != "smi.log")
+    assert returned == ["pointmaze-t-c10.tgz", "pointmaze-t.tgz"], proc.stdout[-3000:]
+    assert len(list(out.iterdir())) <= 8
+
+    for run, c in (("pointmaze-t", 5), ("pointmaze-t-c10", 10)):
+        with tarfile.open(out / f"{run}.tgz") as tar:
+            names = set(tar.getnames())
+            record = json.load(tar.extractfile(f"{run}/config.json"))
+            log = tar.extractfile(f"{run}/train.log").read().decode()
+        assert {f"{run}/{f}" for f in ("train.log", "metrics.csv", "summary.json")} <= names
+        assert not any("/checkpoints" in n or "/tb" in n for n in names), sorted(names)
+        evals = sorted(n for n in names if n.startswith(f"{run}/eval/"))
+        on_disk = sorted((tmp_path / "runs" / run / "eval").glob("epoch_*.npz"))
+        assert len(on_disk) == 3
+        assert evals == [f"{run}/eval/{p.name}" for p in on_disk[-2:]]
+        assert record["config"]["manager_period"] == c
+        assert "1,200/1,200 steps" in log
+        assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
