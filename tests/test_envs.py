@@ -376,18 +376,18 @@ def test_antfall_fallen_block_carries_the_ant():
     assert d.qpos[2] > 4.2
 
 
-@pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
-def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
-    """The dragged-ant path of the C test, in the MJX env itself (its compiled step):
-    the env's own success metric turns on at the eval goal."""
+def drag_mjx(compiled: Compiled, path, goal_dims: int):
+    """Drag every env of the batch along ``path`` through the MJX env's compiled step, the
+    goal set to the eval goal; returns the final state and the lowest torso z seen."""
     env = compiled.env
     keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
     state = compiled.reset(keys)
-    state = state.replace(info={**state.info, "goal": jnp.broadcast_to(env.eval_goal, (BATCH, 3))})
+    goal = jnp.broadcast_to(jnp.asarray(env.eval_goal), (BATCH, goal_dims))
+    state = state.replace(info={**state.info, "goal": goal})
     torso = env.mj_model.body("torso").id
     zero = jnp.zeros((BATCH, env.action_size))
     min_z = np.inf
-    for target, steps in ANTFALL_PATH:
+    for target, steps in path:
         for _ in range(steps):
             data = state.pipeline_state
             qpos, qvel = np.asarray(data.qpos), np.asarray(data.qvel)
@@ -396,9 +396,57 @@ def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
             xfrc[:, torso, :2] = force
             state = compiled.step(state.replace(pipeline_state=data.replace(xfrc_applied=xfrc)), zero)
             min_z = min(min_z, float(np.asarray(state.pipeline_state.qpos[:, 2]).min()))
+    return state, min_z
+
+
+@pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
+def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
+    """The dragged-ant path of the C test, in the MJX env itself (its compiled step):
+    the env's own success metric turns on at the eval goal."""
+    state, min_z = drag_mjx(compiled, ANTFALL_PATH, goal_dims=3)
     qpos = np.asarray(state.pipeline_state.qpos)
     np.testing.assert_allclose(qpos[:, 16], -4.0, atol=0.05)  # every block fell in flush
     assert min_z > 3.8
+    np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
+
+
+# AntPush by the same 12 N pull: west, north beside the block, east pushing the block
+# into the dead-end cell on the right, then north up the corridor to the goal.
+ANTPUSH_PATH = (((-8.0, 0.0), 200), ((-8.0, 8.0), 200), ((4.0, 8.0), 500), ((0.0, 19.0), 300))
+
+
+def test_antpush_is_solvable_by_a_dragged_ant():
+    """Issue 5's solvability check for AntPush (every member was at 0): the block pushed
+    east clears the corridor and the ant reaches the eval goal."""
+    env = envs_mjx.make("antpush")
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    drag_c(m, d, ANTPUSH_PATH)
+    assert d.qpos[15] > 7.5  # block x: in the east cell, out of the corridor
+    assert abs(d.qpos[16]) < 0.3
+    distance = np.linalg.norm(d.qpos[:2] - np.asarray(env.eval_goal))
+    assert distance < env.success_radius, distance
+
+
+def test_antpush_greedy_route_jams_the_block():
+    """The trap the task is built around: pulled straight at the goal, the ant shoves the
+    block north into the goal corridor and stops short of the success radius."""
+    env = envs_mjx.make("antpush")
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    drag_c(m, d, (((0.0, 19.0), 600),))
+    assert d.qpos[16] > 6.0, d.qpos[15:17]  # block y: pushed up into the corridor
+    assert np.linalg.norm(d.qpos[:2] - np.asarray(env.eval_goal)) > env.success_radius
+
+
+@pytest.mark.parametrize("compiled", ["antpush"], indirect=True)
+def test_mjx_antpush_is_solvable_by_a_dragged_ant(compiled: Compiled):
+    """The AntPush path in the MJX env: its success metric turns on at the eval goal."""
+    state, _ = drag_mjx(compiled, ANTPUSH_PATH, goal_dims=2)
+    qpos = np.asarray(state.pipeline_state.qpos)
+    assert np.all(qpos[:, 15] > 7.5), qpos[:, 15:17]
     np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
 
 
