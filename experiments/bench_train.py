@@ -12,6 +12,13 @@ gradient step by difference, from which a 5M-step run at the SPEC UTD is extrapo
 
 ``--set FIELD=VALUE`` (repeatable, YAML values) sets a ``TrainConfig`` field for every
 row, e.g. ``--set worker_batch_size=640 --set 'env_overrides={iterations: 4}'``.
+
+``--parts`` also times, per row, each piece of the epoch compiled on its own for all
+members at once, one epoch's worth of calls on the trained state: the worker's gradient
+steps (and the replay sampling inside them alone), the manager's (off-policy correction
+included), the MDN's, and one evaluation. The epoch less physics and these is the rest
+(acting, dispersion, buffer inserts, adjacency). Parts timed apart need not add up to the
+fused epoch exactly.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import jax
 import jax.numpy as jnp
 
 from s3jax.config import TrainConfig, algorithm_hyper, stack_hypers
+from s3jax.replay import replay_sample
 from s3jax.sweep import apply_overrides, parse_sweep
 from s3jax.train import make_train
 
@@ -56,7 +64,54 @@ def env_rollout_s(env, batch: int, steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def bench(env_name: str, members: int, num_envs: int, worker_utd: float, base: TrainConfig):
+def timed(fn, *args) -> float:
+    """Seconds of the second call (the first compiles)."""
+    jax.block_until_ready(fn(*args))
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t0
+
+
+def parts_s(trainer, state, hypers) -> dict[str, float]:
+    """Seconds for one epoch's worth (T / c calls) of each learning step, and for one
+    evaluation, each compiled on its own, for every member at once."""
+    config = trainer.config
+    periods = trainer.env.episode_length // config.manager_period
+
+    def per_epoch(step, start):
+        """``step(carry, ts, key, hyper) -> carry`` scanned over the epoch's periods."""
+        def member(ts, key, hyper):
+            body = lambda c, k: (step(c, ts, k, hyper), ())  # noqa: E731
+            return jax.lax.scan(body, start(ts), jax.random.split(key, periods))[0]
+        return jax.jit(jax.vmap(member))
+
+    def sample_only(total, ts, key, hyper):
+        """The worker's replay draws of one period, summed so they cannot be elided."""
+        def one(acc, k):
+            batch = replay_sample(ts.worker_buffer, k, config.worker_batch())
+            return acc + sum(jnp.sum(x) for x in jax.tree.leaves(batch)), ()
+        keys = jax.random.split(key, config.worker_updates_per_period())
+        return jax.lax.scan(one, total, keys)[0]
+
+    agent = lambda ts: ts.agent  # noqa: E731
+    steps = {
+        "worker": (lambda a, ts, k, h: trainer.update_worker(a, ts.worker_buffer, k, h, 0)[0],
+                   agent),
+        "worker sampling": (sample_only, lambda ts: jnp.zeros(())),
+        "manager": (lambda a, ts, k, h: trainer.update_manager(a, ts.manager_buffer, k, h, 0)[0],
+                    agent),
+        "mdn": (lambda a, ts, k, h: trainer.update_mdn(a, ts.manager_buffer, k, h)[0], agent),
+    }
+    members = jax.tree.leaves(hypers)[0].shape[0]
+    keys = jax.random.split(jax.random.PRNGKey(2), members)
+    out = {name: timed(per_epoch(step, start), state, keys, hypers)
+           for name, (step, start) in steps.items()}
+    out["evaluation"] = timed(trainer.evaluate_population, state, keys, hypers)
+    return out
+
+
+def bench(env_name: str, members: int, num_envs: int, worker_utd: float, base: TrainConfig,
+          parts: bool = False):
     config = dataclasses.replace(
         base, env=env_name, num_envs=num_envs, worker_updates_per_step=worker_utd,
         total_env_steps=10 * 500 * num_envs, hidden=base.hidden,
@@ -78,7 +133,9 @@ def bench(env_name: str, members: int, num_envs: int, worker_utd: float, base: T
           f"{first:.1f} s, epoch {epoch_s:.2f} s, {steps / epoch_s:,.0f} env steps/s, peak "
           f"{peak_gib():.2f} GiB", flush=True)
     rollout = env_rollout_s(trainer.env, members * num_envs, trainer.env.episode_length)
+    split = parts_s(trainer, state, hypers) if parts else {}
     return {
+        "parts": split,
         "env": env_name, "P": members, "N": num_envs, "utd": worker_utd,
         "T": trainer.env.episode_length,
         "worker_steps": config.worker_updates_per_period() * trainer.env.episode_length
@@ -97,6 +154,8 @@ def main() -> None:
     p.add_argument("--batch-size", type=int, default=128)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="a TrainConfig field for every row (YAML value); repeatable")
+    p.add_argument("--parts", action="store_true",
+                   help="also time each learning step and an evaluation apart")
     p.add_argument("--out", default="bench_train.md")
     a = p.parse_args()
     base = TrainConfig(batch_size=a.batch_size, learning_starts=0)
@@ -108,7 +167,7 @@ def main() -> None:
         for members in [int(x) for x in a.members.split(",")]:
             for n in [int(x) for x in a.num_envs.split(",")]:
                 for utd in [float(x) for x in a.worker_utd.split(",")]:
-                    r = bench(env_name, members, n, utd, base)
+                    r = bench(env_name, members, n, utd, base, parts=a.parts)
                     rows.append(r)
                     print(r, flush=True)
     dev = jax.devices()[0]
@@ -128,6 +187,28 @@ def main() -> None:
             f"{r['compile_s']:.0f} | {r['epoch_s']:.2f} | {r['steps_per_s']:,.0f} | "
             f"{r['env_only_s']:.2f} | {r['overhead']:.1f}x | {r['peak_gib']:.1f} |"
         )
+    for r in rows:
+        if not r["parts"]:
+            continue
+        q = r["parts"]
+        rest = r["epoch_s"] - r["env_only_s"] - q["worker"] - q["manager"] - q["mdn"]
+        lines += [
+            f"\n{r['env']} P={r['P']} N={r['N']} worker UTD {r['utd']:g}: the epoch's parts, "
+            "each compiled apart, all members at once",
+            "",
+            "| part | s per epoch | share of the epoch |",
+            "|---|---|---|",
+            *(f"| {name} | {sec:.2f} | {sec / r['epoch_s']:.0%} |" for name, sec in (
+                ("physics (env-only rollout)", r["env_only_s"]),
+                ("worker gradient steps, sampling included", q["worker"]),
+                ("  of which replay sampling alone", q["worker sampling"]),
+                ("manager gradient steps, off-policy correction included", q["manager"]),
+                ("MDN gradient steps", q["mdn"]),
+                ("the rest: acting, dispersion, inserts, adjacency (epoch less the above)", rest),
+            )),
+            f"| one evaluation ({base.num_eval_episodes} episodes per member) | "
+            f"{q['evaluation']:.2f} | (per evaluation) |",
+        ]
     # Cost of one worker gradient step, from two UTDs at the same shape.
     for i in range(len(rows) - 1):
         a_, b_ = rows[i], rows[i + 1]

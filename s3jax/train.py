@@ -93,7 +93,12 @@ def _tree_where(pred, a, b):
 class Trainer:
     """The compiled pieces of one configuration (built by :func:`make_train`).
 
-    Single-member functions: ``init``, ``epoch``, ``evaluate``, ``train``.
+    Single-member functions: ``init``, ``epoch``, ``evaluate``, ``train``, and the three
+    learning steps the epoch runs once per manager period (each its configured count of
+    gradient steps, sampling included), exposed for profiling and tests:
+    ``update_worker(agent, buffer, key, hyper, update_index)``,
+    ``update_manager(agent, buffer, key, hyper, update_index)`` (off-policy correction
+    included) and ``update_mdn(agent, buffer, key, hyper)``.
     Population functions (leading member axis on state and hyper, jitted, state
     donated): ``init_population``, ``epoch_population``, ``evaluate_population``.
     """
@@ -111,6 +116,9 @@ class Trainer:
     init_population: Callable
     epoch_population: Callable
     evaluate_population: Callable
+    update_worker: Callable
+    update_manager: Callable
+    update_mdn: Callable
 
     @property
     def steps_per_epoch(self) -> int:
@@ -507,5 +515,6 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         grid=grid, init=init, epoch=epoch, evaluate=evaluate, train=train,
         init_population=init_population, epoch_population=epoch_population,
         evaluate_population=evaluate_population,
+        update_worker=update_worker, update_manager=update_manager, update_mdn=update_mdn,
     )
 

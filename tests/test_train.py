@@ -59,6 +59,50 @@ def test_epochs_after_the_first_do_not_retrace(population):
     np.testing.assert_array_equal(history[-1]["env_steps"], 3 * 50 * 8)
 
 
+def _changed(a, b) -> bool:
+    return any(not np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b),
+                                                         strict=True))
+
+
+def test_the_epochs_learning_steps_are_exposed_and_each_moves_its_own_level(population):
+    """``Trainer.update_worker/update_manager/update_mdn`` (what ``bench_train.py --parts``
+    times) are the epoch's learning steps: each trains its own networks and no other."""
+    trainer, hypers, state, _, _ = population
+    ts = jax.tree.map(lambda x: x[2], state)  # the S3 member, buffers filled by 3 epochs
+    hyper = jax.tree.map(lambda x: x[2], hypers)
+    agent, key = ts.agent, jax.random.PRNGKey(3)
+
+    worker, metrics = trainer.update_worker(agent, ts.worker_buffer, key, hyper, 0)
+    assert _changed(agent.worker.critic_params, worker.worker.critic_params)
+    assert _changed(agent.worker.actor_params, worker.worker.actor_params)  # step 0: actor too
+    assert not _changed(agent.manager, worker.manager) and not _changed(agent.mdn, worker.mdn)
+    assert np.isfinite(float(metrics["critic_loss"]))
+
+    manager, _ = trainer.update_manager(agent, ts.manager_buffer, key, hyper, 0)
+    assert _changed(agent.manager.critic_params, manager.manager.critic_params)
+    assert not _changed(agent.worker, manager.worker) and not _changed(agent.mdn, manager.mdn)
+
+    mdn, nll = trainer.update_mdn(agent, ts.manager_buffer, key, hyper)
+    assert _changed(agent.mdn, mdn.mdn)
+    assert not _changed(agent.worker, mdn.worker) and not _changed(agent.manager, mdn.manager)
+    assert np.isfinite(float(nll))
+
+
+def test_bench_parts_time_every_piece_of_the_epoch(population):
+    """``experiments/bench_train.py --parts`` on the CPU: every part compiles and runs."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_train.py"
+    spec = importlib.util.spec_from_file_location("bench_train", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    trainer, hypers, state, _, _ = population
+    parts = bench.parts_s(trainer, state, hypers)
+    assert set(parts) == {"worker", "worker sampling", "manager", "mdn", "evaluation"}
+    assert all(np.isfinite(v) and v > 0 for v in parts.values()), parts
+
+
 def test_three_algorithms_differ_only_by_coefficients(population):
     """Same seed, same program: S3's shaping is non-zero only where beta > 0."""
     _, _, state, history, _ = population
