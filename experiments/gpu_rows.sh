@@ -10,6 +10,11 @@
 # EXTRA holds more sweep.py arguments for every job, e.g.
 #   EXTRA="--set config.worker_updates_per_step=0.1 --set config.worker_batch_size=640"
 # (split on spaces: write a YAML value without them, e.g. {"iterations":4,"ls_iterations":8}).
+# RESUME=1 continues each run from its checkpoint in runs/ (e.g. towards more --steps):
+# the device keeps ignored paths such as runs/ between calls while the machine stays
+# warm, so a row longer than one 10-minute call runs as back-to-back calls. BUFFERS=1
+# saves the replay buffers in the checkpoints (GBs, they stay on the device) so that a
+# resumed run keeps them; without it resuming refills them.
 #
 # Run from the repository root on the device (the run tool, carry [".whl"]): it installs
 # the wheels of ../shared/tools/gpu-wheels.sh from .whl/ when present. Each task is one
@@ -53,8 +58,10 @@ for job in $tasks; do
   task=${job%@*}; c=$(period "$job")
   run=$(run_name "$job")
   cmd=($py experiments/sweep.py --env "$task" --sweep "$sweep" --name "$run"
-       --time-budget-s "$each" --checkpoint-every 1000 --no-buffers
+       --time-budget-s "$each" --checkpoint-every 1000
        ${c:+--set config.manager_period=$c} ${EXTRA:-})
+  [ "${BUFFERS:-0}" = 1 ] || cmd+=(--no-buffers)
+  [ "${RESUME:-0}" = 1 ] && cmd+=(--resume)
   if [ "$mode" = concurrent ]; then
     "${cmd[@]}" > "$out/$run.log" 2>&1 & pids+=($!)
   else
@@ -70,7 +77,7 @@ for job in $tasks; do
   grep "^\[" "$out/$run.log" | tail -n 3
   grep -i "error" "$out/$run.log" | tail -n 3
   if [ -d "runs/$run" ]; then
-    mv "$out/$run.log" "runs/$run/train.log"
+    cat "$out/$run.log" >> "runs/$run/train.log" && rm "$out/$run.log"  # resumed: appended
     # the device returns 8 files of 16 MiB at most: no checkpoints, TensorBoard or older
     # evaluation records (each holds every member's episodes), the log inside the tarball
     (cd runs && { find "$run" \( -path "$run/checkpoints" -o -path "$run/tb" -o -path "$run/eval" \) \

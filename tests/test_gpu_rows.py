@@ -2,7 +2,7 @@
 run on the CPU at PointMaze size: it names runs ``TASK-NAME[-cC]``, sets c from
 ``TASK@C``, and packs each run into one tarball the device can return (at most 8 files
 of 16 MiB): the log, metrics and records, no checkpoints or TensorBoard, and only the
-last two evaluation records."""
+last two evaluation records; ``RESUME=1`` continues a run in a second call."""
 
 from __future__ import annotations
 
@@ -73,3 +73,18 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
         assert record["config"]["manager_period"] == c
         assert "1,200/1,200 steps" in log
         assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
+
+    # RESUME=1, as a second call on a warm device: each run continues to more steps
+    for f in out.iterdir():
+        f.unlink()
+    env.update(RESUME="1", EXTRA="--steps 2000")
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze@10", "400"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    with tarfile.open(out / "pointmaze-t-c10.tgz") as tar:
+        log = tar.extractfile("pointmaze-t-c10/train.log").read().decode()
+        summary = json.load(tar.extractfile("pointmaze-t-c10/summary.json"))
+    assert "1,200/1,200 steps" in log and "2,000/2,000 steps" in log  # both calls' logs
+    assert summary["env_steps_per_member"] == 2000 and summary["first_epoch"] == 3
