@@ -39,6 +39,9 @@ if ls "$wheels"/*.whl >/dev/null 2>&1; then
   export PYTHONPATH=/tmp/site:$PWD
 fi
 export PYTHONUNBUFFERED=1
+# XLA's persistent compilation cache, in an ignored folder the warm device keeps: a
+# RESUME=1 call loads the epoch program its first call compiled instead of compiling it.
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$PWD/.jax_cache}
 n=$(wc -w <<<"$tasks")
 if [ "$mode" = concurrent ]; then
   export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-$($py -c "print(round(0.9 / $n, 2))")}

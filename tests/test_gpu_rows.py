@@ -2,7 +2,8 @@
 run on the CPU at PointMaze size: it names runs ``TASK-NAME[-cC]``, sets c from
 ``TASK@C``, and packs each run into one tarball the device can return (at most 8 files
 of 16 MiB): the log, metrics and records, no checkpoints or TensorBoard, and only the
-last two evaluation records; ``RESUME=1`` continues a run in a second call."""
+last two evaluation records; ``RESUME=1`` continues a run in a second call, its epoch
+program loaded from the persistent compilation cache the first call filled."""
 
 from __future__ import annotations
 
@@ -74,6 +75,9 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
         assert "1,200/1,200 steps" in log
         assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
 
+    cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*"))
+    assert len(cached) == 2  # one epoch program per c, in the persistent cache
+
     # RESUME=1, as a second call on a warm device: each run continues to more steps
     for f in out.iterdir():
         f.unlink()
@@ -88,3 +92,5 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
         summary = json.load(tar.extractfile("pointmaze-t-c10/summary.json"))
     assert "1,200/1,200 steps" in log and "2,000/2,000 steps" in log  # both calls' logs
     assert summary["env_steps_per_member"] == 2000 and summary["first_epoch"] == 3
+    # the resumed program came from the cache: no new epoch program was written
+    assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*")) == cached
