@@ -175,7 +175,8 @@ class TrainConfig:
     ``round(manager_updates_per_step * N)`` manager gradient steps run in order.
     ``worker_batch_size`` (default: ``batch_size``) sizes the worker's minibatch alone:
     on a GPU a small step is latency-bound, so fewer steps at a larger batch can sample
-    as many transitions in less time (a reduced setting; its speed is not yet measured).
+    as many transitions in less time (a reduced setting; timed only together with
+    other reductions, docs/benchmarks.md).
     """
 
     env: str = "antpush"

@@ -337,13 +337,16 @@ def drag_c(m, d, path) -> np.ndarray:
     return np.asarray(zs)
 
 
+def fresh(name: str):
+    """An env, its C MuJoCo model and a data at the initial state."""
+    env = envs_mjx.make(name)
+    return env, env.mj_model, mujoco.MjData(env.mj_model)
+
+
 def test_antfall_is_solvable_by_a_dragged_ant():
     """Issue 5's check that AntFall can be solved at this physics: pushed in, the block
     carries the ant across the chasm to within the success radius of the eval goal."""
-    env = envs_mjx.make("antfall")
-    m = env.mj_model
-    d = mujoco.MjData(m)
-    mujoco.mj_resetData(m, d)
+    env, m, d = fresh("antfall")
     zs = drag_c(m, d, ANTFALL_PATH)
     assert d.qpos[15] == pytest.approx(8.0, abs=0.05)  # block slid over the chasm
     assert d.qpos[16] == pytest.approx(-4.0, abs=0.05)  # dropped, top flush at z = 4
@@ -354,10 +357,7 @@ def test_antfall_is_solvable_by_a_dragged_ant():
 
 def test_antfall_needs_the_block():
     """The same pull straight north across the chasm drops the ant in: no success."""
-    env = envs_mjx.make("antfall")
-    m = env.mj_model
-    d = mujoco.MjData(m)
-    mujoco.mj_resetData(m, d)
+    env, m, d = fresh("antfall")
     zs = drag_c(m, d, (((0.0, 27.0), 500),))
     assert zs.min() < 1.5  # in the chasm, 4 below the platforms
     assert np.linalg.norm(d.qpos[:3] - np.asarray(env.eval_goal)) > env.success_radius
@@ -376,13 +376,13 @@ def test_antfall_fallen_block_carries_the_ant():
     assert d.qpos[2] > 4.2
 
 
-def drag_mjx(compiled: Compiled, path, goal_dims: int):
+def drag_mjx(compiled: Compiled, path):
     """Drag every env of the batch along ``path`` through the MJX env's compiled step, the
     goal set to the eval goal; returns the final state and the lowest torso z seen."""
     env = compiled.env
     keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
     state = compiled.reset(keys)
-    goal = jnp.broadcast_to(jnp.asarray(env.eval_goal), (BATCH, goal_dims))
+    goal = jnp.broadcast_to(jnp.asarray(env.eval_goal), (BATCH, env.goal_dims))
     state = state.replace(info={**state.info, "goal": goal})
     torso = env.mj_model.body("torso").id
     zero = jnp.zeros((BATCH, env.action_size))
@@ -403,7 +403,7 @@ def drag_mjx(compiled: Compiled, path, goal_dims: int):
 def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
     """The dragged-ant path of the C test, in the MJX env itself (its compiled step):
     the env's own success metric turns on at the eval goal."""
-    state, min_z = drag_mjx(compiled, ANTFALL_PATH, goal_dims=3)
+    state, min_z = drag_mjx(compiled, ANTFALL_PATH)
     qpos = np.asarray(state.pipeline_state.qpos)
     np.testing.assert_allclose(qpos[:, 16], -4.0, atol=0.05)  # every block fell in flush
     assert min_z > 3.8
@@ -418,10 +418,7 @@ ANTPUSH_PATH = (((-8.0, 0.0), 200), ((-8.0, 8.0), 200), ((4.0, 8.0), 500), ((0.0
 def test_antpush_is_solvable_by_a_dragged_ant():
     """Issue 5's solvability check for AntPush (every member was at 0): the block pushed
     east clears the corridor and the ant reaches the eval goal."""
-    env = envs_mjx.make("antpush")
-    m = env.mj_model
-    d = mujoco.MjData(m)
-    mujoco.mj_resetData(m, d)
+    env, m, d = fresh("antpush")
     drag_c(m, d, ANTPUSH_PATH)
     assert d.qpos[15] > 7.5  # block x: in the east cell, out of the corridor
     assert abs(d.qpos[16]) < 0.3
@@ -432,10 +429,7 @@ def test_antpush_is_solvable_by_a_dragged_ant():
 def test_antpush_greedy_route_jams_the_block():
     """The trap the task is built around: pulled straight at the goal, the ant shoves the
     block north into the goal corridor and stops short of the success radius."""
-    env = envs_mjx.make("antpush")
-    m = env.mj_model
-    d = mujoco.MjData(m)
-    mujoco.mj_resetData(m, d)
+    env, m, d = fresh("antpush")
     drag_c(m, d, (((0.0, 19.0), 600),))
     assert d.qpos[16] > 6.0, d.qpos[15:17]  # block y: pushed up into the corridor
     assert np.linalg.norm(d.qpos[:2] - np.asarray(env.eval_goal)) > env.success_radius
@@ -444,7 +438,7 @@ def test_antpush_greedy_route_jams_the_block():
 @pytest.mark.parametrize("compiled", ["antpush"], indirect=True)
 def test_mjx_antpush_is_solvable_by_a_dragged_ant(compiled: Compiled):
     """The AntPush path in the MJX env: its success metric turns on at the eval goal."""
-    state, _ = drag_mjx(compiled, ANTPUSH_PATH, goal_dims=2)
+    state, _ = drag_mjx(compiled, ANTPUSH_PATH)
     qpos = np.asarray(state.pipeline_state.qpos)
     assert np.all(qpos[:, 15] > 7.5), qpos[:, 15:17]
     np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
