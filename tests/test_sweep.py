@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
 from s3jax.config import TrainConfig
-from s3jax.sweep import Population, check_fits, estimate_bytes, parse_sweep
+from s3jax.sweep import Population, check_fits, estimate_bytes, load_sweep, parse_sweep
 
 BASE = TrainConfig(env="pointmaze", num_envs=4, manager_period=5, worker_buffer_size=1000,
                    manager_buffer_size=100, batch_size=16, hidden=(8,), mdn_hidden=(8,),
@@ -86,3 +87,27 @@ def test_env_overrides_from_yaml_become_hashable_and_survive_the_config_record()
     assert config_from_record(record)[0] == pop.config
     with pytest.raises(ValueError, match="mapping"):
         parse_sweep({"config": {"env_overrides": [["grid", grid]]}}, BASE)
+
+
+SWEEPS = sorted((Path(__file__).parent.parent / "experiments" / "sweeps").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=lambda p: p.stem)
+def test_every_shipped_sweep_file_loads_and_its_gpu_programs_fit_an_h100(path):
+    """A typo in a sweep file would otherwise surface only on the GPU, after the wheels
+    installed: each file loads for the tasks it is meant for, every population's config
+    passes validation against the env's episode length, its env overrides build, and
+    each GPU file's programs fit the 80 GB of the smaller card the device lends."""
+    import envs_mjx
+
+    envs = ["pointmaze"] if "pointmaze" in path.stem else ["antmaze", "antpush", "antfall"]
+    for env_name in envs:
+        populations = load_sweep(path, TrainConfig(env=env_name))
+        assert populations and all(pop.labels for pop in populations)
+        for pop in populations:
+            env = envs_mjx.make(env_name, **dict(pop.config.env_overrides))
+            pop.config.validate(env.episode_length)
+    if path.stem.endswith("_gpu"):
+        biggest = max(load_sweep(path, TrainConfig(env="antpush")),
+                      key=lambda pop: len(pop.labels) * pop.config.num_envs)
+        assert estimate_bytes(biggest)["total"] < 70 * 2**30
