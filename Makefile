@@ -8,12 +8,13 @@ RESUME  ?=
 ARGS    ?=
 SWEEP   ?=
 RUN     ?=
+RUNS    ?= $(RUN)
 
 # The small default of the README's first command: S3 on AntPush, 20k steps on a CPU.
 DEMO_ARGS = --config.num-envs 8 --config.learning-starts 2000 --config.num-eval-episodes 8 \
 	--config.eval-every 5 --config.worker-updates-per-step 0.25
 
-.PHONY: demo install test test-slow lint train sweep bench bench-train render figures clean
+.PHONY: demo install test test-slow lint train sweep bench bench-train render figures table clean
 
 install: .venv/.installed  ## virtual environment with the pinned dependencies and the dev tools
 
@@ -54,6 +55,9 @@ render: install  ## top-down picture of a task layout
 
 figures: install  ## paper figures from a run directory: make figures RUN=runs/<name>
 	$(PY) experiments/figures.py $(RUN)
+
+table: install  ## Table 1 and its provenance as markdown: make table RUNS="runs/a runs/b"
+	$(PY) experiments/table1.py $(RUNS)
 
 clean:
 	rm -rf runs .pytest_cache .ruff_cache

@@ -336,3 +336,84 @@ def test_notebook_executes(path, background):
     assert not [o for o in outputs if o.output_type == "error"]
     assert any(o.output_type in ("display_data", "execute_result") and "image/png" in o.data
                for o in outputs)
+
+
+def _rewrite_success(src: Path, dst: Path, values: dict[tuple[int, str], tuple[float, float]],
+                     env: str | None = None) -> Path:
+    """A copy of the run with chosen (any-step, final-step) success per (epoch, label)."""
+    import shutil
+
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
+    rows = _csv_rows(dst)
+    for r in rows:
+        if (int(r["epoch"]), r["label"]) in values:
+            r["eval/success_any"], r["eval/success_final"] = map(str, values[(int(r["epoch"]), r["label"])])
+    with open(dst / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    if env is not None:
+        record = json.loads((dst / "config.json").read_text())
+        record["config"]["env"] = env
+        (dst / "config.json").write_text(json.dumps(record))
+    return dst
+
+
+def _cells(line: str) -> list[str]:
+    """The cells of a markdown table row, empty ones included."""
+    return [c.strip() for c in line.strip()[1:-1].split("|")]
+
+
+def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tmp_path):
+    from s3jax import tables
+
+    last = EPOCHS - 1
+    chosen = {(last, "s3-s0"): (0.1, 0.0), (last, "s3-s1"): (0.3, 0.2),
+              (last, "hrac-s0"): (0.5, 0.5), (last, "hrac-s1"): (0.9, 0.7),
+              (last - 1, "s3-s0"): (1.0, 1.0)}  # an earlier epoch: not in the table
+    run = _rewrite_success(run_dir, tmp_path / "antmaze-run", chosen, env="antmaze")
+    lines = tables.table1([run]).splitlines()
+    assert _cells(lines[0])[3:6] == ["S3", "HRAC", "paper S3"]  # no HIRO member: no column
+    any_row, final_row = (_cells(ln) for ln in lines[2:])
+    steps = int(float(_csv_rows(run)[-1]["env_steps"]))
+    assert any_row[:3] == ["AntMaze", f"{steps:,}" if steps % 1000 else f"{steps // 1000:,}k",
+                           "any-step"]
+    # by hand: SEM = stdev / sqrt(2) = |a - b| / 2 for two seeds
+    assert any_row[3:5] == ["0.200 ± 0.100", "0.700 ± 0.200"]
+    assert final_row[3:5] == ["0.100 ± 0.100", "0.600 ± 0.100"]
+    assert any_row[5:] == ["0.827 ± 0.024", "0.790 ± 0.067", "0.832 ± 0.039"]  # SPEC 5
+    assert final_row[5:] == ["", "", ""]
+    # a task the paper does not have gets no paper numbers; runs are rows, not merged
+    both = tables.table1([run, run_dir]).splitlines()
+    assert len(both) == 6 and _cells(both[4])[0] == "PointMaze" and _cells(both[4])[5:] == [""] * 3
+
+    rows = [r for r in _csv_rows(run_dir) if r["member"] == "0"]
+    epoch_s = statistics.median(float(r["time/epoch_s"]) for r in rows[1:])
+    per_epoch = float(rows[1]["env_steps"]) - float(rows[0]["env_steps"])
+    (prov,) = tables.provenance([run_dir]).splitlines()[2:]
+    cells = _cells(prov)
+    assert cells[:2] == ["PointMaze", "run"] and cells[5] == "4"
+    assert cells[8] == f"{epoch_s:.1f}"
+    assert cells[10] == f"{4 * per_epoch / epoch_s:,.0f}"
+
+
+def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, capsys):
+    sys.path.insert(0, str(ROOT / "experiments"))
+    try:
+        import table1 as cli
+    finally:
+        sys.path.pop(0)
+    text = cli.main([str(run_dir), "--out", str(tmp_path / "t.md")])
+    assert (tmp_path / "t.md").read_text() == text and "Provenance:" in text
+    with pytest.raises(SystemExit):
+        cli.main([str(tmp_path)])  # no config.json
+    assert "not a run directory" in capsys.readouterr().err
+    bare = _rewrite_success(run_dir, tmp_path / "bare", {})
+    rows = _csv_rows(bare)
+    with open(bare / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows({**r, "eval/success_any": ""} for r in rows)
+    with pytest.raises(SystemExit):
+        cli.main([str(bare)])
+    assert "no evaluation" in capsys.readouterr().err

@@ -1,0 +1,39 @@
+"""Print the paper's Table 1 and each row's provenance for run directories, as markdown.
+
+    python experiments/table1.py runs/antmaze-table1 runs/antpush-table1 [--out table1.md]
+
+(``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
+success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
+provenance row (card, date, compile, epoch and evaluation times, env steps/s) from its
+``summary.json``: the layout of ``docs/results.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from s3jax import tables
+
+
+def main(argv: list[str] | None = None) -> str:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run directories (runs/<name>)")
+    parser.add_argument("--out", type=Path, default=None, help="also write the markdown here")
+    args = parser.parse_args(argv)
+    for run in args.runs:
+        if not (run / "config.json").exists():
+            parser.error(f"{run} is not a run directory (no config.json)")
+    try:
+        text = (f"{tables.table1(args.runs)}\nProvenance:\n\n{tables.provenance(args.runs)}")
+    except (ValueError, FileNotFoundError) as e:
+        parser.error(str(e))
+    print(text, end="")
+    if args.out is not None:
+        args.out.write_text(text)
+    return text
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
