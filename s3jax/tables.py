@@ -46,15 +46,18 @@ def last_evaluation(run_dir: str | Path) -> dict:
     last = sorted((r for r in rows if r["epoch"] == epoch), key=lambda r: r["member"])
     values: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in last:
-        for metric in (*PROTOCOLS.values(), "eval/final_distance", "train/success_any"):
-            if metric in r:
-                values[metric][algorithm_of(r["label"])].append(r[metric])
+        for metric in PROTOCOLS.values():
+            values[metric][algorithm_of(r["label"])].append(r.get(metric, math.nan))
     return {"env": env, "epoch": epoch, "env_steps": int(last[0]["env_steps"]),
             "values": values}
 
 
 def _cell(mean: float, sem: float) -> str:
     return "" if math.isnan(mean) else f"{mean:.3f} ± {sem:.3f}"
+
+
+def _num(value: float | None, fmt: str) -> str:
+    return "" if value is None or math.isnan(value) else format(value, fmt)
 
 
 def _steps(n: int) -> str:
@@ -113,16 +116,12 @@ def provenance(run_dirs: Iterable[str | Path]) -> str:
         record = read_config(run_dir)
         compile_s = s.get("compile_s") or {}
         timing = epoch_timing(run_dir)
-
-        def num(value, fmt: str) -> str:
-            return "" if value is None else format(value, fmt)
-
         lines.append("| " + " | ".join([
             TASKS.get(record["config"]["env"], record["config"]["env"]), Path(run_dir).name,
             s["device"], s["date"].replace("T", " ")[:16], _steps(s["env_steps_per_member"]),
-            str(len(record["labels"])), num(s["wall_s"], ".0f"),
-            f"{num(compile_s.get('epoch'), '.0f')} / {num(compile_s.get('evaluation'), '.0f')}",
-            num(timing["epoch_s"], ".1f"), num(timing["eval_s"], ".1f"),
-            num(timing["env_steps_per_s"], ",.0f"), num(s["peak_device_gib"], ".2f"),
+            str(len(record["labels"])), _num(s["wall_s"], ".0f"),
+            f"{_num(compile_s.get('epoch'), '.0f')} / {_num(compile_s.get('evaluation'), '.0f')}",
+            _num(timing["epoch_s"], ".1f"), _num(timing["eval_s"], ".1f"),
+            _num(timing["env_steps_per_s"], ",.0f"), _num(s["peak_device_gib"], ".2f"),
         ]) + " |")
     return "\n".join(lines) + "\n"

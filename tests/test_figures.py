@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -341,8 +342,6 @@ def test_notebook_executes(path, background):
 def _rewrite_success(src: Path, dst: Path, values: dict[tuple[int, str], tuple[float, float]],
                      env: str | None = None) -> Path:
     """A copy of the run with chosen (any-step, final-step) success per (epoch, label)."""
-    import shutil
-
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
     rows = _csv_rows(dst)
     for r in rows:
