@@ -315,6 +315,9 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         "first_epoch_s": clock.epochs[0] if clock.epochs else None,
         "median_epoch_s": epoch_s,
         "median_eval_s": float(np.median(clock.evals)) if clock.evals else None,
+        # checkpoint writes of this call (GBs each with replay buffers)
+        "checkpoint_saves": len(clock.saves),
+        "median_save_s": float(np.median(clock.saves)) if clock.saves else None,
         "env_steps_per_s_all_members": (trainer.steps_per_epoch * members / epoch_s
                                         if epoch_s else None),
         "peak_device_gib": _peak_gib(),

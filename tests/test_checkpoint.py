@@ -176,6 +176,7 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path):
     assert summary["stopped"] == "time_budget"
     assert (summary["last_epoch"], summary["env_steps_per_member"]) == (0, STEPS)
     assert set(summary["final_eval"]["eval/success_any"]) == set(LABELS)
+    assert summary["checkpoint_saves"] == 1 and summary["median_save_s"] > 0
     ckpt = RunCheckpointer(run_dir)
     assert ckpt.latest_epoch() == 0
     ckpt.close()
