@@ -339,9 +339,11 @@ def test_notebook_executes(path, background):
                for o in outputs)
 
 
-def _rewrite_success(src: Path, dst: Path, values: dict[tuple[int, str], tuple[float, float]],
+def _rewrite_success(src: Path, dst: Path,
+                     values: dict[tuple[int, str], tuple[float | str, float | str]],
                      env: str | None = None) -> Path:
-    """A copy of the run with chosen (any-step, final-step) success per (epoch, label)."""
+    """A copy of the run with chosen (any-step, final-step) success per (epoch, label);
+    "" leaves a cell empty, as an epoch without evaluation logs it."""
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
     rows = _csv_rows(dst)
     for r in rows:
@@ -407,12 +409,8 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     with pytest.raises(SystemExit):
         cli.main([str(tmp_path)])  # no config.json
     assert "not a run directory" in capsys.readouterr().err
-    bare = _rewrite_success(run_dir, tmp_path / "bare", {})
-    rows = _csv_rows(bare)
-    with open(bare / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows({**r, "eval/success_any": ""} for r in rows)
+    never = {(int(r["epoch"]), r["label"]): ("", "") for r in _csv_rows(run_dir)}
+    bare = _rewrite_success(run_dir, tmp_path / "bare", never)  # no evaluation logged
     with pytest.raises(SystemExit):
         cli.main([str(bare)])
     assert "no evaluation" in capsys.readouterr().err
