@@ -292,11 +292,17 @@ def _peak_gib() -> float | None:
 
 def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict],
                   clock: _Clock, stopped: str, last_epoch: int, start_epoch: int) -> dict:
-    """``summary.json``: where and why the run stopped, timings, device, final evaluation."""
+    """``summary.json``: where and why the run stopped, timings, device, final evaluation.
+
+    The top-level timings describe this call only. ``calls`` lists every call of the run
+    (carried over from the summary a resumed run found), so a row trained over several
+    device calls keeps its whole wall-clock: ``wall_s_all_calls``."""
     device = jax.devices()[0]
     members = len(labels)
     epoch_s = float(np.median(clock.epochs)) if clock.epochs else None
     last_eval = next((h for h in reversed(history) if "eval/success_any" in h), None)
+    path = Path(run_dir) / "summary.json"
+    calls = _previous_calls(json.loads(path.read_text())) if path.exists() else []
     summary = {
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "device": f"{device.platform} ({device.device_kind})",
@@ -326,5 +332,21 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
             for k, v in last_eval.items() if k.startswith("eval/")
         },
     }
-    (Path(run_dir) / "summary.json").write_text(json.dumps(summary, indent=1))
+    calls.append({k: summary[k] for k in _CALL_FIELDS})
+    summary["calls"] = calls
+    summary["wall_s_all_calls"] = float(sum(c["wall_s"] for c in calls))
+    path.write_text(json.dumps(summary, indent=1))
     return summary
+
+
+# What ``summary.json`` keeps of each call of a run.
+_CALL_FIELDS = ("date", "device", "stopped", "first_epoch", "last_epoch", "epochs_run",
+                "wall_s", "compile_s", "median_epoch_s", "checkpoint_saves")
+
+
+def _previous_calls(summary: dict) -> list[dict]:
+    """The calls recorded by an earlier call's summary (one written before ``calls``
+    existed stands for one call)."""
+    if "calls" in summary:
+        return list(summary["calls"])
+    return [{k: summary.get(k) for k in _CALL_FIELDS}]

@@ -101,12 +101,13 @@ def epoch_timing(run_dir: str | Path) -> dict[str, float]:
 
 
 def provenance(run_dirs: Iterable[str | Path]) -> str:
-    """Markdown rows of what produced each run's numbers: card, date, wall and compile
-    from its ``summary.json`` (the run's last call: a resumed run's earlier calls are in
-    ``train.log``), epoch and evaluation times from :func:`epoch_timing`."""
-    head = ["Task", "run", "card", "finished (UTC)", "env steps / member", "members", "wall s",
-            "compile s (epoch / evaluation)", "epoch s", "evaluation s (with its record)",
-            "env steps/s", "peak GiB"]
+    """Markdown rows of what produced each run's numbers: card and date from its
+    ``summary.json``, wall-clock summed over the run's device calls (a resumed run's
+    ``calls``) with their count, the first call's compile (later calls load it from XLA's
+    cache), epoch and evaluation times from :func:`epoch_timing`."""
+    head = ["Task", "run", "card", "finished (UTC)", "env steps / member", "members",
+            "wall s (calls)", "compile s (epoch / evaluation)", "epoch s",
+            "evaluation s (with its record)", "env steps/s", "peak GiB"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run_dir in run_dirs:
         path = Path(run_dir) / "summary.json"
@@ -114,12 +115,14 @@ def provenance(run_dirs: Iterable[str | Path]) -> str:
             raise FileNotFoundError(f"{path} not found: the run has not finished a call yet")
         s = json.loads(path.read_text())
         record = read_config(run_dir)
-        compile_s = s.get("compile_s") or {}
+        calls = s.get("calls") or [s]
+        compile_s = calls[0].get("compile_s") or {}
+        wall = sum(c["wall_s"] for c in calls)
         timing = epoch_timing(run_dir)
         lines.append("| " + " | ".join([
             TASKS.get(record["config"]["env"], record["config"]["env"]), Path(run_dir).name,
             s["device"], s["date"].replace("T", " ")[:16], _steps(s["env_steps_per_member"]),
-            str(len(record["labels"])), _num(s["wall_s"], ".0f"),
+            str(len(record["labels"])), f"{_num(wall, ',.0f')} ({len(calls)})",
             f"{_num(compile_s.get('epoch'), '.0f')} / {_num(compile_s.get('evaluation'), '.0f')}",
             _num(timing["epoch_s"], ".1f"), _num(timing["eval_s"], ".1f"),
             _num(timing["env_steps_per_s"], ",.0f"), _num(s["peak_device_gib"], ".2f"),

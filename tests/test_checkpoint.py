@@ -185,6 +185,13 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path):
     assert_same_state(helper.flat_leaves(resumed.state), full.state)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert (summary["stopped"], summary["last_epoch"]) == ("completed", EPOCHS - 1)
+    # both calls are kept: a row trained over several device calls keeps its wall-clock
+    calls = summary["calls"]
+    assert [(c["stopped"], c["first_epoch"], c["last_epoch"]) for c in calls] == [
+        ("time_budget", 0, 0), ("completed", 1, EPOCHS - 1)]
+    assert calls[1]["wall_s"] == summary["wall_s"]
+    assert summary["wall_s_all_calls"] == pytest.approx(sum(c["wall_s"] for c in calls))
+    assert summary["wall_s_all_calls"] > summary["wall_s"]
 
 
 def test_time_budget_estimate_does_not_count_compile_as_epoch_time():

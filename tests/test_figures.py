@@ -396,6 +396,15 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
     assert cells[:2] == ["PointMaze", "run"] and cells[5] == "4"
     assert cells[8] == f"{epoch_s:.1f}"
     assert cells[10] == f"{4 * per_epoch / epoch_s:,.0f}"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert cells[6] == f"{summary['wall_s']:,.0f} (1)"
+    # a row resumed over device calls: wall summed over them, the first call's compile
+    resumed = _rewrite_success(run_dir, tmp_path / "resumed", {})
+    summary["calls"] = [{"wall_s": 500.4, "compile_s": {"epoch": 55.0, "evaluation": 17.0}},
+                        {"wall_s": 1000.0, "compile_s": {"epoch": 12.0, "evaluation": 8.0}}]
+    (resumed / "summary.json").write_text(json.dumps(summary))
+    cells = _cells(tables.provenance([resumed]).splitlines()[2])
+    assert cells[6:8] == ["1,500 (2)", "55 / 17"]
 
 
 def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, capsys):
