@@ -276,6 +276,8 @@ class TrainConfig:
         return self.episodes_per_epoch * episode_length * self.num_envs
 
     def num_epochs(self, episode_length: int) -> int:
+        """Whole epochs: ``total_env_steps`` rounded down to a multiple of an epoch (the
+        run logs and ``summary.json`` records the steps this plans)."""
         return max(1, self.total_env_steps // self.steps_per_epoch(episode_length))
 
     def worker_batch(self) -> int:

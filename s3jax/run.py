@@ -135,8 +135,13 @@ def run_population(
             # save) are trained again: drop their rows so metrics.csv has each once.
             _truncate_metrics(run_dir / "metrics.csv", start_epoch)
         write_run_files(run_dir, record, trainer.env)
+    planned = trainer.num_epochs * trainer.steps_per_epoch
+    if planned != config.total_env_steps and not quiet:
+        print(f"note: total_env_steps {config.total_env_steps:,} is not a whole number of "
+              f"epochs ({trainer.steps_per_epoch:,} env steps each): training "
+              f"{trainer.num_epochs} epochs, {planned:,} env steps per member", flush=True)
     logger = (
-        RunLogger(run_dir, labels, config.total_env_steps, tensorboard=tensorboard,
+        RunLogger(run_dir, labels, planned, tensorboard=tensorboard,
                   quiet=quiet, append=resume)
         if run_dir is not None else None
     )
@@ -316,6 +321,8 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         "last_epoch": last_epoch,
         "env_steps_per_member": int(np.asarray(history[-1]["env_steps"])[0]) if history else 0,
         "total_env_steps": trainer.config.total_env_steps,
+        # whole epochs only: what the run trains towards (total_env_steps rounded down)
+        "planned_env_steps_per_member": trainer.num_epochs * trainer.steps_per_epoch,
         "wall_s": time.time() - clock.start,
         "compile_s": clock.compile,
         "first_epoch_s": clock.epochs[0] if clock.epochs else None,

@@ -69,8 +69,9 @@ def subprocess_env(cache: Path, devices: int | None = None) -> dict:
     return env
 
 
-def train(run_dir: Path, config=CONFIG, hypers=HYPERS, seeds=SEEDS, labels=LABELS, **kw):
-    return run_population(config, hypers, seeds, labels, run_dir=run_dir, quiet=True,
+def train(run_dir: Path, config=CONFIG, hypers=HYPERS, seeds=SEEDS, labels=LABELS,
+          quiet=True, **kw):
+    return run_population(config, hypers, seeds, labels, run_dir=run_dir, quiet=quiet,
                           tensorboard=False, **kw)
 
 
@@ -165,14 +166,19 @@ def test_resume_is_bit_exact(full, stopped, tmp_path):
     assert not np.array_equal(stopped.state[k], full.state[k])
 
 
-def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path):
+def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path, capsys):
     """A budget too small for a second epoch: epoch 0 is evaluated and saved although
-    neither falls on its schedule, summary.json says why, and resuming finishes the run."""
-    config = dataclasses.replace(CONFIG, eval_every=10)
+    neither falls on its schedule, summary.json says why, and resuming finishes the run.
+    Half an epoch more in ``total_env_steps`` is not trained, and the run says so."""
+    config = dataclasses.replace(CONFIG, eval_every=10,
+                                 total_env_steps=CONFIG.total_env_steps + STEPS // 2)
     run_dir = tmp_path / "run"
-    cut = train(run_dir, config=config, checkpoint_every=10, time_budget_s=1e-3)
+    cut = train(run_dir, config=config, checkpoint_every=10, time_budget_s=1e-3, quiet=False)
+    assert f"training {EPOCHS} epochs, {EPOCHS * STEPS:,} env steps per member" in (
+        capsys.readouterr().out)
     assert len(cut.history) == 1 and "eval/success_any" in cut.history[0]
     summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["planned_env_steps_per_member"] == EPOCHS * STEPS
     assert summary["stopped"] == "time_budget"
     assert (summary["last_epoch"], summary["env_steps_per_member"]) == (0, STEPS)
     assert set(summary["final_eval"]["eval/success_any"]) == set(LABELS)
