@@ -99,6 +99,10 @@ class RunCheckpointer:
             return state
         return state.replace(worker_buffer=None, manager_buffer=None)
 
+    def payload_bytes(self, state) -> int:
+        """Bytes one checkpoint of ``state`` writes (buffers only with ``save_buffers``)."""
+        return int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(self._payload(state))))
+
     def save(self, epoch: int, state, success: float | None = None) -> None:
         payload = self._payload(state)
         self.latest.save(epoch, args=ocp.args.StandardSave(payload))

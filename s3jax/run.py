@@ -124,6 +124,7 @@ def run_population(
     if run_dir is not None:
         run_dir = Path(run_dir)
         ckpt = RunCheckpointer(run_dir, keep=keep_checkpoints, save_buffers=save_buffers)
+        clock.save_prior_s = save_time_prior(ckpt.payload_bytes(state), _previous_save_s(run_dir))
         if resume:
             last = ckpt.latest_epoch()
             if last is None:
@@ -265,6 +266,7 @@ class _Clock:
     epochs: list[float] = dataclasses.field(default_factory=list)
     evals: list[float] = dataclasses.field(default_factory=list)
     saves: list[float] = dataclasses.field(default_factory=list)
+    save_prior_s: float = 5.0  # a save's estimate until this call times one
 
     def time_compile(self, name: str, jitted, *args) -> None:
         """Trace and compile ``jitted`` for ``args`` (nothing runs) and record the time."""
@@ -284,8 +286,30 @@ class _Clock:
         epoch = self._typical(self.epochs)
         # Until an evaluation ran, bound one (fewer envs, no updates) by an epoch.
         evaluation = self._typical(self.evals) if self.evals else epoch
-        save = self._typical(self.saves) or 5.0
+        save = self._typical(self.saves) or self.save_prior_s
         return elapsed + epoch + evaluation + 2 * save > self.budget_s
+
+
+# Checkpoint write speed on the device's disk: 20.7 s for the 15-member AntMaze state
+# with its replay buffers, 5.97 GiB written twice (latest and best), H100 machine,
+# 2026-12-14. Until a call has timed its own first save, it budgets by this.
+SAVE_S_PER_GIB = 1.75
+
+
+def save_time_prior(payload_bytes: int, previous_s: float | None = None) -> float:
+    """Seconds to budget for a checkpoint write not yet timed in this call: the last call's
+    median if the run recorded one, else the payload at :data:`SAVE_S_PER_GIB`, twice
+    (an evaluated epoch is also saved as the best); at least 5 s."""
+    if previous_s is not None:
+        return max(5.0, previous_s)
+    return max(5.0, 2 * SAVE_S_PER_GIB * payload_bytes / 2**30)
+
+
+def _previous_save_s(run_dir: Path) -> float | None:
+    path = Path(run_dir) / "summary.json"
+    if not path.exists():
+        return None
+    return json.loads(path.read_text()).get("median_save_s")
 
 
 def _peak_gib() -> float | None:

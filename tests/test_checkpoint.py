@@ -216,6 +216,44 @@ def test_time_budget_estimate_does_not_count_compile_as_epoch_time():
     assert not _Clock(None, start=0.0, epochs=[1e9]).must_stop()
 
 
+def test_time_budget_counts_a_large_checkpoint_before_timing_one():
+    """The 5M AntMaze calls budgeted 5 s for their first save and wrote 20.7 s, running
+    past their budget: a save not yet timed is now estimated from its size, or from the
+    run's last call."""
+    from s3jax.run import SAVE_S_PER_GIB, _Clock, save_time_prior
+
+    six_gib = 6 * 2**30
+    assert save_time_prior(six_gib) == pytest.approx(2 * 6 * SAVE_S_PER_GIB)  # latest + best
+    assert save_time_prior(2**20) == 5.0  # small checkpoints keep the 5 s floor
+    assert save_time_prior(six_gib, previous_s=30.0) == 30.0  # the last call's median wins
+    # 400 s in, 10 s epochs and evaluations: room for 5 s saves, not for 21 s ones
+    clock = _Clock(450.0, start=time.time() - 400.0, epochs=[10.0], evals=[10.0])
+    assert not clock.must_stop()
+    clock.save_prior_s = save_time_prior(six_gib)
+    assert clock.must_stop()
+    clock.saves.append(2.0)  # once this call timed a save, that is the estimate
+    assert not clock.must_stop()
+
+
+def test_checkpoint_payload_bytes_are_what_a_save_writes(full, tmp_path):
+    """The size the save estimate uses: every leaf with buffers, the rest without; what
+    orbax writes is no larger (it compresses), so the estimate errs on the safe side."""
+    state = full.result.state
+    every = sum(x.nbytes for x in jax.tree.leaves(state))
+    buffers = sum(x.nbytes for x in jax.tree.leaves((state.worker_buffer, state.manager_buffer)))
+    with_buffers = RunCheckpointer(tmp_path / "a", save_buffers=True)
+    without = RunCheckpointer(tmp_path / "b", save_buffers=False)
+    assert with_buffers.payload_bytes(state) == every
+    assert without.payload_bytes(state) == every - buffers > 0
+    written = {}
+    for name, ckpt in (("a", with_buffers), ("b", without)):
+        ckpt.save(0, state)
+        ckpt.close()
+        written[name] = sum(f.stat().st_size for f in
+                            (tmp_path / name / "checkpoints" / "latest").rglob("*") if f.is_file())
+    assert written["b"] < written["a"] <= every + 2**20  # + orbax's metadata files
+
+
 def test_compile_is_timed_apart_from_the_epochs(tmp_path):
     """``summary.json`` splits compile from run time: both programs are compiled before
     the first epoch, so the first epoch costs about what later ones do."""
