@@ -14,7 +14,11 @@
 # the device keeps ignored paths such as runs/ between calls while the machine stays
 # warm, so a row longer than one 10-minute call runs as back-to-back calls. BUFFERS=1
 # saves the replay buffers in the checkpoints (GBs, they stay on the device) so that a
-# resumed run keeps them; without it resuming refills them.
+# resumed run keeps them; without it resuming refills them. RESUME=auto resumes each run
+# that has a checkpoint here and starts the others afresh (a run directory without one,
+# left by a call that died before saving, is moved aside to runs/<run>.unsaved-<time>),
+# so one command can be issued call after call, and a call that lands on a fresh
+# machine (the last one taken back) starts over instead of failing.
 #
 # Run from the repository root on the device (the run tool, carry [".whl"]): it installs
 # the wheels of ../shared/tools/gpu-wheels.sh from .whl/ when present. Each task is one
@@ -64,7 +68,19 @@ for job in $tasks; do
        --time-budget-s "$each" --checkpoint-every 1000
        ${c:+--set config.manager_period=$c} ${EXTRA:-})
   [ "${BUFFERS:-0}" = 1 ] || cmd+=(--no-buffers)
-  [ "${RESUME:-0}" = 1 ] && cmd+=(--resume)
+  case "${RESUME:-0}" in
+    1) cmd+=(--resume) ;;
+    auto)
+      if ls "runs/$run"/checkpoints/latest/[0-9]* >/dev/null 2>&1; then
+        cmd+=(--resume); echo "$run: resuming from its checkpoint"
+      else
+        if [ -e "runs/$run" ]; then
+          aside="runs/$run.unsaved-$(date -u +%H%M%S)"; mv "runs/$run" "$aside"
+          echo "$run: no checkpoint; moved its directory to $aside"
+        fi
+        echo "$run: starting afresh"
+      fi ;;
+  esac
   if [ "$mode" = concurrent ]; then
     "${cmd[@]}" > "$out/$run.log" 2>&1 & pids+=($!)
   else

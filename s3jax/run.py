@@ -319,6 +319,19 @@ def _peak_gib() -> float | None:
     return None if peak is None else peak / 2**30
 
 
+# What ``summary.json`` keeps of each call of a run.
+_CALL_FIELDS = ("date", "device", "stopped", "first_epoch", "last_epoch", "epochs_run",
+                "wall_s", "compile_s", "median_epoch_s", "checkpoint_saves")
+
+
+def _previous_calls(summary: dict) -> list[dict]:
+    """The calls recorded by an earlier call's summary (one written before ``calls``
+    existed stands for one call)."""
+    if "calls" in summary:
+        return list(summary["calls"])
+    return [{k: summary.get(k) for k in _CALL_FIELDS}]
+
+
 def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict],
                   clock: _Clock, stopped: str, last_epoch: int, start_epoch: int) -> dict:
     """``summary.json``: where and why the run stopped, timings, device, final evaluation.
@@ -368,16 +381,3 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
     summary["wall_s_all_calls"] = float(sum(c["wall_s"] for c in calls))
     path.write_text(json.dumps(summary, indent=1))
     return summary
-
-
-# What ``summary.json`` keeps of each call of a run.
-_CALL_FIELDS = ("date", "device", "stopped", "first_epoch", "last_epoch", "epochs_run",
-                "wall_s", "compile_s", "median_epoch_s", "checkpoint_saves")
-
-
-def _previous_calls(summary: dict) -> list[dict]:
-    """The calls recorded by an earlier call's summary (one written before ``calls``
-    existed stands for one call)."""
-    if "calls" in summary:
-        return list(summary["calls"])
-    return [{k: summary.get(k) for k in _CALL_FIELDS}]

@@ -217,9 +217,9 @@ def test_time_budget_estimate_does_not_count_compile_as_epoch_time():
 
 
 def test_time_budget_counts_a_large_checkpoint_before_timing_one():
-    """The 5M AntMaze calls budgeted 5 s for their first save and wrote 20.7 s, running
-    past their budget: a save not yet timed is now estimated from its size, or from the
-    run's last call."""
+    """The 5M AntMaze calls budgeted 5 s for their first save and wrote 20.7 s (the
+    first ran 7 s past its budget): a save not yet timed is now estimated from its size,
+    or from the run's last call."""
     from s3jax.run import SAVE_S_PER_GIB, _Clock, save_time_prior
 
     six_gib = 6 * 2**30

@@ -3,12 +3,14 @@ run on the CPU at PointMaze size: it names runs ``TASK-NAME[-cC]``, sets c from
 ``TASK@C``, and packs each run into one tarball the device can return (at most 8 files
 of 16 MiB): the log, metrics and records, no checkpoints or TensorBoard, and only the
 last two evaluation records; ``RESUME=1`` continues a run in a second call, its epoch
-program loaded from the persistent compilation cache the first call filled."""
+program loaded from the persistent compilation cache the first call filled; ``RESUME=auto``
+resumes what has a checkpoint and starts the rest afresh."""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -87,6 +89,7 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "resuming" not in proc.stdout
     with tarfile.open(out / "pointmaze-t-c10.tgz") as tar:
         log = tar.extractfile("pointmaze-t-c10/train.log").read().decode()
         summary = json.load(tar.extractfile("pointmaze-t-c10/summary.json"))
@@ -94,3 +97,23 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
     assert summary["env_steps_per_member"] == 2000 and summary["first_epoch"] == 3
     # the resumed program came from the cache: no new epoch program was written
     assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*")) == cached
+
+    # RESUME=auto: the run with a checkpoint resumes, a directory without one (a call
+    # that died before saving) is moved aside and its run starts afresh
+    for f in out.iterdir():
+        f.unlink()
+    unsaved = tmp_path / "runs" / "pointmaze-t"
+    shutil.rmtree(unsaved / "checkpoints")
+    env.update(RESUME="auto", EXTRA="--steps 2400")
+    proc = subprocess.run(
+        ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze pointmaze@10", "400"],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "pointmaze-t-c10: resuming from its checkpoint" in proc.stdout
+    assert "pointmaze-t: no checkpoint; moved its directory to" in proc.stdout
+    assert len(list((tmp_path / "runs").glob("pointmaze-t.unsaved-*/config.json"))) == 1
+    for run, first in (("pointmaze-t", 0), ("pointmaze-t-c10", 5)):
+        with tarfile.open(out / f"{run}.tgz") as tar:
+            summary = json.load(tar.extractfile(f"{run}/summary.json"))
+        assert (summary["first_epoch"], summary["env_steps_per_member"]) == (first, 2400)
