@@ -26,6 +26,12 @@ RESET_QPOS_NOISE = 0.1
 RESET_QVEL_NOISE = 0.1
 
 
+def torso_up_z(quat: jax.Array) -> jax.Array:
+    """World-z component of the body z axis for a MuJoCo quaternion (w, x, y, z)."""
+    x, y = quat[..., 1], quat[..., 2]
+    return 1.0 - 2.0 * (x * x + y * y)
+
+
 def default_config() -> PhysicsConfig:
     """Physics settings used unless overridden (choices and their effects: README.md)."""
     return PhysicsConfig()
@@ -126,7 +132,10 @@ class AntMazeEnv(Env):
         ).astype(jnp.float32)
 
     def _task(self, obs: jax.Array, goal: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
-        """Reward -||obs[:goal_dims] - goal|| and metrics distance / success (< 5)."""
+        """Reward -||obs[:goal_dims] - goal|| and metrics distance / success (< 5), plus
+        ``upright``: the world-z component of the torso's up axis (1 upright, < 0 on its
+        back, where an ant cannot walk)."""
         distance = jnp.linalg.norm(obs[: self.goal_dims] - goal)
-        metrics = {"distance": distance, "success": (distance < SUCCESS_DISTANCE).astype(jnp.float32)}
+        metrics = {"distance": distance, "success": (distance < SUCCESS_DISTANCE).astype(jnp.float32),
+                   "upright": torso_up_z(obs[3:7])}
         return -distance, metrics

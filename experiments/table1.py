@@ -1,11 +1,13 @@
 """Print the paper's Table 1 and each row's provenance for run directories, as markdown.
 
     python experiments/table1.py runs/antmaze-table1 runs/antpush-table1 [--out table1.md]
+    python experiments/table1.py runs/antmaze-fast5m --failures
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
 provenance row (card, date, compile, epoch and evaluation times, env steps/s) from its
-``summary.json``: the layout of ``docs/results.md``.
+``summary.json``: the layout of ``docs/results.md``. ``--failures`` adds, per run and
+algorithm, how the failed episodes of its last evaluation record fail.
 """
 
 from __future__ import annotations
@@ -21,12 +23,17 @@ def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run directories (runs/<name>)")
     parser.add_argument("--out", type=Path, default=None, help="also write the markdown here")
+    parser.add_argument("--failures", action="store_true",
+                        help="also how each run's failed evaluation episodes fail, from its "
+                             "last evaluation record")
     args = parser.parse_args(argv)
     for run in args.runs:
         if not (run / "config.json").exists():
             parser.error(f"{run} is not a run directory (no config.json)")
     try:
         text = (f"{tables.table1(args.runs)}\nProvenance:\n\n{tables.provenance(args.runs)}")
+        if args.failures:
+            text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

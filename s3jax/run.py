@@ -245,6 +245,7 @@ def write_eval_record(run_dir: Path, epoch: int, labels: list[str], metrics: dic
         "positions": np.asarray(host["positions"], np.float16),
         **{k: np.asarray(host[k], np.float32)
            for k in ("subgoal_starts", "subgoal_targets", "subgoals")},
+        **({"upright": np.asarray(host["upright"], np.float16)} if "upright" in host else {}),
         **{k: np.asarray(v, np.float32) for k, v in jax.device_get(moments).items()},
         **{k.replace("/", "_"): np.asarray(v, np.float32)
            for k, v in jax.device_get(metrics).items()},

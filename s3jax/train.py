@@ -451,13 +451,19 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         Returns (metrics, trajectory). Success by both protocols: *any-step* (distance
         < radius at any of the T steps) and *final-step* (at step T). ``steps_to_finish``
         is the first step at which the goal is reached, T for episodes that never reach
-        it (the paper's Fig. 4 average).
+        it (the paper's Fig. 4 average). Where the env reports ``upright`` (the Ant
+        tasks), ``flipped_final`` is the share of episodes that end with the torso on
+        its back, an ant that can no longer walk, and the trajectory keeps it per step.
         """
         del hyper
         e = config.num_eval_episodes
         states = jax.vmap(env.reset)(jax.random.split(key, e))
         states = jax.vmap(env.with_goal, in_axes=(0, None))(states, env.eval_goal)
         dummy_keys = jax.random.split(key, e)  # policies are deterministic (noise 0)
+        upright_known = "upright" in states.metrics
+
+        def upright(s):
+            return s.metrics["upright"] if upright_known else jnp.ones(e)
 
         def period(env_state, _):
             obs0, goal = env_state.obs, env_state.info["goal"]
@@ -472,12 +478,13 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 )
                 s2 = jax.vmap(env.step)(s, action)
                 g2 = hi.subgoal_transition(s.obs[:, :gd], g, s2.obs[:, :gd])
-                return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd])
+                return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd], upright(s2))
 
-            (env_state, _), (dist, pos) = jax.lax.scan(step, (env_state, subgoal), None, length=c)
-            return env_state, (dist, pos, obs0, subgoal)
+            (env_state, _), (dist, pos, up) = jax.lax.scan(
+                step, (env_state, subgoal), None, length=c)
+            return env_state, (dist, pos, up, obs0, subgoal)
 
-        _, (dist, pos, obs_m, subgoals) = jax.lax.scan(period, states, None, length=periods)
+        _, (dist, pos, up, obs_m, subgoals) = jax.lax.scan(period, states, None, length=periods)
         starts = obs_m[..., :gd]
         targets = starts + subgoals
         dist = dist.reshape(T, e)
@@ -490,6 +497,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             "eval/final_distance": dist[-1].mean(),
             "eval/steps_to_finish": first.astype(jnp.float32).mean(),
         }
+        up = up.reshape(T, e)
+        if upright_known:
+            metrics["eval/flipped_final"] = (up[-1] < 0).mean()
         trajectory = {
             "positions": jnp.swapaxes(pos.reshape(T, e, gd), 0, 1),
             "subgoal_starts": jnp.swapaxes(starts, 0, 1),
@@ -497,6 +507,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             "subgoal_obs": jnp.swapaxes(obs_m, 0, 1),  # full s_t at manager steps (MDN input)
             "subgoals": jnp.swapaxes(subgoals, 0, 1),  # relative g_t
         }
+        if upright_known:
+            trajectory["upright"] = jnp.swapaxes(up, 0, 1)  # [E, T]
         return metrics, trajectory
 
     def train(key: jnp.ndarray, hyper: HyperArrays):

@@ -81,6 +81,23 @@ def test_reset_step_shapes_and_no_nan(compiled: Compiled):
     np.testing.assert_array_equal(state.metrics["success"], dist < 5.0)
 
 
+def test_upright_is_the_torso_up_axis(compiled: Compiled):
+    """``upright`` matches MJX's own torso frame (xmat[2, 2] from kinematics at reset),
+    and reads -1 on the back and 0 on the side."""
+    env = compiled.env
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(4), BATCH))
+    torso = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+    frame_z = np.asarray(state.pipeline_state.xmat)[:, torso, 2, 2]
+    np.testing.assert_allclose(state.metrics["upright"], frame_z, atol=1e-5)
+    assert np.all(frame_z > 0.9) and not np.all(frame_z == 1.0)  # reset noise tilts it
+    h = np.sqrt(0.5)
+    for quat, want in (((0.0, 1.0, 0.0, 0.0), -1.0), ((h, h, 0.0, 0.0), 0.0),
+                       ((h, 0.0, 0.0, h), 1.0)):  # on its back, on its side, turned
+        obs = state.obs[0].at[3:7].set(jnp.asarray(quat))
+        _, metrics = env._task(obs, env.eval_goal)
+        assert float(metrics["upright"]) == pytest.approx(want, abs=1e-6)
+
+
 def test_attributes(compiled: Compiled):
     env = compiled.env
     assert (env.observation_size, env.action_size, env.action_limit) == (30, 8, 30.0)

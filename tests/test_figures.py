@@ -415,6 +415,9 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
         sys.path.pop(0)
     text = cli.main([str(run_dir), "--out", str(tmp_path / "t.md")])
     assert (tmp_path / "t.md").read_text() == text and "Provenance:" in text
+    assert "Failed evaluation episodes:" not in text
+    with_failures = cli.main([str(run_dir), "--failures"])
+    assert with_failures.startswith(text) and "Failed evaluation episodes:" in with_failures
     with pytest.raises(SystemExit):
         cli.main([str(tmp_path)])  # no config.json
     assert "not a run directory" in capsys.readouterr().err
@@ -423,3 +426,39 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     with pytest.raises(SystemExit):
         cli.main([str(bare)])
     assert "no evaluation" in capsys.readouterr().err
+
+
+def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_path):
+    """A hand-made record (PointMaze: goal (3, 3), radius 1, 50 steps): per member one
+    episode reaches the goal, one stops at (1, 0) after step 4, one keeps moving. The S3
+    members' stopped agents were sent towards the goal, one of them ended on its back;
+    the HRAC members' were sent away."""
+    from s3jax import tables
+
+    run = _rewrite_success(run_dir, tmp_path / "made", {})
+    t, c = 50, 5
+    k = np.arange(t)[:, None]
+    reach = np.hstack([3 * k / (t - 1), 3 * k / (t - 1)])
+    stop = np.hstack([0.25 * np.minimum(k, 4), 0 * k])  # at rest from step 4 on
+    wander = np.hstack([-0.1 * k, 0 * k])
+    positions = np.broadcast_to(np.stack([reach, stop, wander]), (4, 3, t, 2)).copy()
+    subgoals = np.zeros((4, 3, t // c, 2))
+    subgoals[:2, 1, -1] = (2.0, 3.0)  # S3: from (1, 0) straight at the goal
+    subgoals[2:, 1, -1] = (-1.0, 0.0)  # HRAC: away from it
+    upright = np.ones((4, 3, t))
+    upright[0, 1, 30:] = -1.0  # s3-s0's stopped agent ends on its back
+    (run / "eval").mkdir()
+    np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
+             positions=positions.astype(np.float16), subgoals=subgoals, upright=upright)
+    got = tables.failure_modes(run)
+    assert got["s3"] == {"episodes": 6, "failed": 4, "stalled": 2, "stall_step": 4.0,
+                         "stall_travel": 1.0, "towards_goal": 1.0, "flipped": 0.5}
+    assert got["hrac"]["towards_goal"] == 0.0 and got["hrac"]["flipped"] == 0.0
+    rows = [_cells(line) for line in tables.failures([run]).splitlines()[2:]]
+    assert [r[3:] for r in rows] == [
+        ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %"],
+        ["s3", "4 / 6", "2 (50 %)", "4", "1.0", "100 %", "50 %"],
+    ]
+    np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
+             positions=positions.astype(np.float16), subgoals=subgoals)  # an older record
+    assert _cells(tables.failures([run]).splitlines()[2])[-1] == "not recorded"

@@ -125,6 +125,7 @@ def test_evaluation_protocols(population):
     assert np.all((steps >= 1) & (steps <= 50))
     assert traj["positions"].shape == (3, TINY.num_eval_episodes, 50, 2)
     assert traj["subgoal_targets"].shape == (3, TINY.num_eval_episodes, 10, 2)
+    assert "upright" not in traj and "eval/flipped_final" not in metrics  # a point mass
 
 
 @pytest.mark.parametrize(

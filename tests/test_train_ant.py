@@ -39,3 +39,10 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     shaping = np.asarray(metrics["s3/shaping"])
     assert shaping[0] == 0 and shaping[1] == 0 and shaping[2] != 0
     assert np.all(metrics["adjacency/visited_cells"] > 1)  # the ants moved across cells
+    # evaluation reports how many ants end on their back, from the per-step record
+    keys = jnp.stack([jax.random.PRNGKey(7)] * 3)
+    ev, traj = trainer.evaluate_population(state, keys, hypers)
+    upright = np.asarray(traj["upright"])
+    assert upright.shape == (3, TINY_ANT["num_eval_episodes"], 500)
+    assert np.all(np.abs(upright) <= 1 + 1e-5) and np.all(upright[:, :, 0] > 0.5)
+    np.testing.assert_allclose(ev["eval/flipped_final"], (upright[:, :, -1] < 0).mean(1))
