@@ -90,6 +90,7 @@ done
 [ ${#pids[@]} -gt 0 ] && wait "${pids[@]}"
 kill "$monitor" 2>/dev/null
 date -u
+status=0
 for job in $tasks; do
   run=$(run_name "$job")
   echo "== $run: $(grep -c . "$out/$run.log") log lines"
@@ -103,6 +104,11 @@ for job in $tasks; do
         -prune -o -type f -print; ls "$run"/eval/*.npz 2>/dev/null | tail -n 2; } \
       | tar czf "$out/$run.tgz" -T -)
   fi
-  [ -f "runs/$run/summary.json" ] && $py -c "
+  if [ -f "runs/$run/summary.json" ]; then
+    $py -c "
 import json, sys; d = json.load(open('runs/$run/summary.json')); d.pop('final_eval', None); print(d)"
+  else
+    echo "$run: no summary.json, the run did not finish a call"; status=1
+  fi
 done
+exit $status

@@ -2,9 +2,9 @@
 run on the CPU at PointMaze size: it names runs ``TASK-NAME[-cC]``, sets c from
 ``TASK@C``, and packs each run into one tarball the device can return (at most 8 files
 of 16 MiB): the log, metrics and records, no checkpoints or TensorBoard, and only the
-last two evaluation records; ``RESUME=1`` continues a run in a second call, its epoch
-program loaded from the persistent compilation cache the first call filled; ``RESUME=auto``
-resumes what has a checkpoint and starts the rest afresh."""
+last two evaluation records; ``RESUME=auto`` in a second call continues the run that has
+a checkpoint, its epoch program loaded from the persistent compilation cache the first
+call filled, and starts afresh one that has none; ``RESUME=1`` resumes every run."""
 
 from __future__ import annotations
 
@@ -80,31 +80,13 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
     cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*"))
     assert len(cached) == 2  # one epoch program per c, in the persistent cache
 
-    # RESUME=1, as a second call on a warm device: each run continues to more steps
+    # RESUME=auto, as a second call on a warm device: the run with a checkpoint continues
+    # to more steps; a directory without one (a call that died before saving) is moved
+    # aside and its run starts afresh
     for f in out.iterdir():
         f.unlink()
-    env.update(RESUME="1", EXTRA="--steps 2000")
-    proc = subprocess.run(
-        ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze@10", "400"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
-    )
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "resuming" not in proc.stdout
-    with tarfile.open(out / "pointmaze-t-c10.tgz") as tar:
-        log = tar.extractfile("pointmaze-t-c10/train.log").read().decode()
-        summary = json.load(tar.extractfile("pointmaze-t-c10/summary.json"))
-    assert "1,200/1,200 steps" in log and "2,000/2,000 steps" in log  # both calls' logs
-    assert summary["env_steps_per_member"] == 2000 and summary["first_epoch"] == 3
-    # the resumed program came from the cache: no new epoch program was written
-    assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*")) == cached
-
-    # RESUME=auto: the run with a checkpoint resumes, a directory without one (a call
-    # that died before saving) is moved aside and its run starts afresh
-    for f in out.iterdir():
-        f.unlink()
-    unsaved = tmp_path / "runs" / "pointmaze-t"
-    shutil.rmtree(unsaved / "checkpoints")
-    env.update(RESUME="auto", EXTRA="--steps 2400")
+    shutil.rmtree(tmp_path / "runs" / "pointmaze-t" / "checkpoints")
+    env.update(RESUME="auto", EXTRA="--steps 2000")
     proc = subprocess.run(
         ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze pointmaze@10", "400"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
@@ -113,7 +95,39 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
     assert "pointmaze-t-c10: resuming from its checkpoint" in proc.stdout
     assert "pointmaze-t: no checkpoint; moved its directory to" in proc.stdout
     assert len(list((tmp_path / "runs").glob("pointmaze-t.unsaved-*/config.json"))) == 1
-    for run, first in (("pointmaze-t", 0), ("pointmaze-t-c10", 5)):
-        with tarfile.open(out / f"{run}.tgz") as tar:
-            summary = json.load(tar.extractfile(f"{run}/summary.json"))
-        assert (summary["first_epoch"], summary["env_steps_per_member"]) == (first, 2400)
+    with tarfile.open(out / "pointmaze-t-c10.tgz") as tar:
+        log = tar.extractfile("pointmaze-t-c10/train.log").read().decode()
+        summary = json.load(tar.extractfile("pointmaze-t-c10/summary.json"))
+    assert "1,200/1,200 steps" in log and "2,000/2,000 steps" in log  # both calls' logs
+    assert summary["env_steps_per_member"] == 2000 and summary["first_epoch"] == 3
+    with tarfile.open(out / "pointmaze-t.tgz") as tar:
+        summary = json.load(tar.extractfile("pointmaze-t/summary.json"))
+    assert (summary["first_epoch"], summary["env_steps_per_member"]) == (0, 2000)
+    # both programs came from the cache: no new epoch program was written
+    assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*")) == cached
+
+
+def test_gpu_rows_resume_flags(tmp_path):
+    """What each RESUME value passes to sweep.py (PY=echo prints the command instead)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (tmp_path / "runs" / "task-t" / "checkpoints" / "latest" / "3").mkdir(parents=True)
+    commands = {}
+    for resume in ("", "1", "auto"):
+        env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": "echo", "NAME": "t",
+               "RESUME": resume}
+        proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_rows.sh"),
+                               "task other", "100"], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=60)
+        # nothing trained, so no summary: the script says so and fails
+        assert proc.returncode == 1 and "other-t: no summary.json" in proc.stdout
+        commands[resume] = {  # a run with a directory keeps its log there, appended
+            "task-t": (tmp_path / "runs" / "task-t" / "train.log").read_text()
+            .splitlines()[-1].split(),
+            "other-t": (out / "other-t.log").read_text().split()}
+    assert "--resume" not in commands[""]["task-t"] + commands[""]["other-t"]
+    assert "--resume" in commands["1"]["task-t"] and "--resume" in commands["1"]["other-t"]
+    # auto: only the run with a checkpoint resumes
+    assert "--resume" in commands["auto"]["task-t"]
+    assert "--resume" not in commands["auto"]["other-t"]
+    assert commands["auto"]["task-t"][:4] == ["experiments/sweep.py", "--env", "task", "--sweep"]
