@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from s3jax.config import env_overrides_from
 from s3jax.figures import (
     algorithm_of,
     eval_record_epochs,
@@ -155,8 +156,7 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
     median step after which they never moved again and their median travel from the
     start, the share whose last subgoal points towards the goal (within 60 degrees), and
     where the record keeps the torso's up axis, the share that ended on their backs."""
-    import envs_mjx
-    from s3jax.config import env_overrides_from
+    import envs_mjx  # here, not at the top: the tables need MJX only for this
 
     config = read_config(run_dir)["config"]
     env = envs_mjx.make(config["env"], **dict(env_overrides_from(config["env_overrides"])))
