@@ -165,12 +165,11 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
     gd = pos.shape[-1]
     goal = np.asarray(env.eval_goal, np.float64)[:gd]
     success = (np.linalg.norm(pos - goal, axis=-1) < env.success_radius).any(-1)
-    final = pos[:, :, -1]
-    window = min(STALL_STEPS, max(1, pos.shape[2] // 5))
+    final, t = pos[:, :, -1], pos.shape[2]
+    window = min(STALL_STEPS, max(1, t // 5))
     moved = np.linalg.norm(final - pos[:, :, -1 - window], axis=-1)
     stalled = ~success & (moved < STALL_DISTANCE)
     far = np.linalg.norm(pos - final[:, :, None], axis=-1) > STALL_DISTANCE
-    t = pos.shape[2]
     last_move = np.where(far.any(-1), t - np.argmax(far[..., ::-1], axis=-1), 0)
     travel = np.linalg.norm(final - pos[:, :, 0], axis=-1)
     subgoal = record["subgoals"][:, :, -1, :gd].astype(np.float64)  # the last period's

@@ -200,6 +200,19 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path, cap
     assert summary["wall_s_all_calls"] > summary["wall_s"]
 
 
+def test_a_summary_from_before_calls_counts_as_one_call():
+    """A run resumed from a summary written before ``calls`` existed keeps that call."""
+    from s3jax.run import _CALL_FIELDS, _previous_calls
+
+    old = {"date": "2026-12-14T04:40:23+00:00", "wall_s": 551.7, "first_epoch": 0,
+           "last_epoch": 14, "stopped": "time_budget", "final_eval": {"x": 1}}
+    (call,) = _previous_calls(old)
+    assert set(call) == set(_CALL_FIELDS) and call["wall_s"] == 551.7
+    assert call["checkpoint_saves"] is None  # absent then: unknown, not zero
+    two = [call, {**call, "first_epoch": 15}]
+    assert _previous_calls({"calls": two, "wall_s": 1.0}) == two
+
+
 def test_time_budget_estimate_does_not_count_compile_as_epoch_time():
     """The regression that stopped three GPU runs after one epoch: a 100 s compile and a
     10 s epoch, 120 s into a 300 s budget, leave room for more epochs."""
