@@ -7,6 +7,7 @@ the (overridden) config. Overrides are fields of that config dataclass.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -19,9 +20,9 @@ def _ant(name: str) -> Callable[[Any], ant_maze.AntMazeEnv]:
 
 
 REGISTRY: dict[str, tuple[Callable[[Any], Any], Callable[[], Any]]] = {
-    "antmaze": (_ant("antmaze"), ant_maze.default_config),
-    "antpush": (_ant("antpush"), ant_maze.default_config),
-    "antfall": (_ant("antfall"), ant_maze.default_config),
+    "antmaze": (_ant("antmaze"), functools.partial(ant_maze.default_config, "antmaze")),
+    "antpush": (_ant("antpush"), functools.partial(ant_maze.default_config, "antpush")),
+    "antfall": (_ant("antfall"), functools.partial(ant_maze.default_config, "antfall")),
     "pointmaze": (point_maze.PointMaze, point_maze.default_config),
 }
 

@@ -32,9 +32,26 @@ def torso_up_z(quat: jax.Array) -> jax.Array:
     return 1.0 - 2.0 * (x * x + y * y)
 
 
-def default_config() -> PhysicsConfig:
-    """Physics settings used unless overridden (choices and their effects: README.md)."""
-    return PhysicsConfig()
+def contacts_within_margin(data: mjx.Data) -> jax.Array:
+    """How many of the contact slots of `data` are within margin, i.e. can carry force.
+
+    With `PhysicsConfig.max_contacts` a count at the cap means contacts may have been
+    dropped; below it the cap changed nothing (README: "Contact cap").
+    """
+    c = data._impl.contact
+    return jnp.sum(c.dist - c.includemargin < 0).astype(jnp.float32)
+
+
+# Contact cap per task, about twice the most contacts ever within margin in one physics
+# step of the pushed and the scripted-solution rollouts of experiments/contact_budget.py
+# (README.md, "Contact cap"). The counts were measured on the pruned contact set.
+CONTACT_CAPS = {"antmaze": 16, "antpush": 32, "antfall": 32}
+
+
+def default_config(task: str | None = None) -> PhysicsConfig:
+    """Physics settings used unless overridden (choices and their effects: README.md),
+    with the task's contact cap."""
+    return PhysicsConfig(max_contacts=CONTACT_CAPS.get(task))
 
 
 class AntMazeEnv(Env):
@@ -42,7 +59,7 @@ class AntMazeEnv(Env):
 
     def __init__(self, layout: Layout, config: PhysicsConfig | None = None):
         self.layout = layout
-        self.config = config or default_config()
+        self.config = config or default_config(layout.name)
         self.mj_model: mujoco.MjModel = build_model(layout, self.config)
         self.mjx_model = mjx.put_model(self.mj_model)
         self.goal_dims = layout.goal_dims
@@ -94,6 +111,7 @@ class AntMazeEnv(Env):
         t = jnp.zeros((), jnp.int32)
         obs = self._obs(data, t)
         reward, metrics = self._task(obs, goal)
+        metrics["contacts"] = jnp.zeros((), jnp.float32)  # no collision has run yet
         return State(
             pipeline_state=data,
             obs=obs,
@@ -107,10 +125,16 @@ class AntMazeEnv(Env):
         """N_FRAMES physics steps under the clipped torques; t += 1."""
         ctrl = jnp.clip(action, -ACTION_LIMIT, ACTION_LIMIT)
         data = state.pipeline_state.replace(ctrl=ctrl)
-        data = jax.lax.fori_loop(0, N_FRAMES, lambda _, d: mjx.step(self.mjx_model, d), data)
+        def substep(_, carry):
+            d, most = carry
+            d = mjx.step(self.mjx_model, d)
+            return d, jnp.maximum(most, contacts_within_margin(d))
+
+        data, contacts = jax.lax.fori_loop(0, N_FRAMES, substep, (data, jnp.zeros((), jnp.float32)))
         t = state.info["t"] + 1
         obs = self._obs(data, t)
         reward, metrics = self._task(obs, state.info["goal"])
+        metrics["contacts"] = contacts
         return state.replace(
             pipeline_state=data,
             obs=obs,
@@ -123,7 +147,8 @@ class AntMazeEnv(Env):
         """`state` with its task goal replaced and reward/metrics recomputed for it."""
         goal = jnp.asarray(goal, jnp.float32)
         reward, metrics = self._task(state.obs, goal)
-        return state.replace(reward=reward, metrics=metrics, info={**state.info, "goal": goal})
+        return state.replace(reward=reward, metrics={**state.metrics, **metrics},
+                             info={**state.info, "goal": goal})
 
     def _obs(self, data: mjx.Data, t: jax.Array) -> jax.Array:
         """30 numbers: ant qpos (15), ant qvel (14), t * 0.001; blocks are not observed."""

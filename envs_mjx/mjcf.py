@@ -44,6 +44,10 @@ class PhysicsConfig:
     frictionless_walls: walls (not platforms, floor or blocks) get condim 1.
     contacts: 'pruned' (torso + 4 lower legs vs floor/fused walls/blocks) or 'hiro'
       (SPEC-literal: every ant geom vs floor and one box per wall cell).
+    max_contacts: keep only this many contacts per physics step, the deepest (MJX's
+      `max_contact_points`); None keeps every candidate. A contact farther than its
+      margin adds no force, so a cap at or above the number within margin changes
+      nothing: it only shrinks the constraint rows MJX allocates (README: "Contact cap").
     """
 
     integrator: Literal["euler", "implicitfast", "rk4"] = "euler"
@@ -53,6 +57,7 @@ class PhysicsConfig:
     eulerdamp: bool = True
     frictionless_walls: bool = False
     contacts: Literal["pruned", "hiro"] = "pruned"
+    max_contacts: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -236,6 +241,11 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     reaches = [block_reach(layout, b) for b in layout.blocks]
     solimp = ".995 .995 .01" if layout.blocks else ".8 .8 .01"
     flags = "" if config.eulerdamp else '<flag eulerdamp="disable"/>'
+    if config.max_contacts is not None and config.max_contacts < 1:
+        raise ValueError(f"max_contacts must be a positive count or None, got {config.max_contacts}")
+    # MJX misreads this numeric when it follows a multi-valued one: keep it first.
+    custom = ("" if config.max_contacts is None else
+              f'<custom><numeric name="max_contact_points" data="{config.max_contacts}"/></custom>\n')
 
     statics = []
     # Floor, when pruned: the ant, and the blocks that can fall (a z joint). A fallen
@@ -268,7 +278,7 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
 <option timestep="0.02" integrator="{MJCF_INTEGRATORS[config.integrator]}"
         iterations="{config.iterations}" ls_iterations="{config.ls_iterations}"
         cone="{config.cone}">{flags}</option>
-<default>
+{custom}<default>
   <joint limited="true" armature="1" damping="1"/>
   <geom condim="3" margin="{GEOM_MARGIN}" friction="1 0.5 0.5" solref=".02 1"
         solimp="{solimp}" density="5" rgba="0.8 0.6 0.4 1"/>

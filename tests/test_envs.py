@@ -9,9 +9,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import mjx
 
 import envs_mjx
 from envs_mjx.layouts import CHASM, WALL, S, get_layout
+from envs_mjx.scripted import SOLUTION_PATHS, drag_force
 
 ANTS = ("antmaze", "antpush", "antfall")
 BATCH = 4
@@ -210,6 +212,46 @@ def test_make_applies_override():
     assert env.mj_model.opt.iterations == 7
 
 
+def test_contact_cap_sizes_the_contact_slots():
+    """``max_contacts`` reaches MJX: K contact slots (4 constraint rows each, pyramidal
+    condim 3) instead of one per candidate pair; a count below 1 is refused."""
+    uncapped = envs_mjx.make("antpush", max_contacts=None)
+    capped = envs_mjx.make("antpush", max_contacts=12)
+    slots = [mjx.make_data(e.mjx_model)._impl.contact.dist.shape[0] for e in (uncapped, capped)]
+    assert slots == [109, 12]
+    rows = [mjx.make_data(e.mjx_model)._impl.efc_J.shape[0] for e in (uncapped, capped)]
+    assert rows[0] - rows[1] == 4 * (109 - 12)
+    with pytest.raises(ValueError, match="max_contacts"):
+        envs_mjx.make("antpush", max_contacts=0)
+
+
+# Starts pulled into a wall (AntMaze) or a block (AntPush, AntFall): (start xy, target xy).
+PRESSED = {"antmaze": ((18.5, 0.0), (24.0, 0.0)), "antpush": ((-4.6, 8.0), (4.0, 8.0)),
+           "antfall": ((8.0, 2.5), (8.0, 11.0))}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ANTS)
+def test_contact_cap_changes_nothing_below_it(name):
+    """Capped and uncapped MJX agree to float32 summation order over 10 control steps of
+    an ant dragged into a wall or the block under random torques (the cap drops only
+    contacts beyond margin, which carry no force). Longer, both diverge chaotically:
+    ``experiments/contact_budget.py`` compares that with the chaos floor."""
+    from experiments.contact_budget import rollouts
+
+    (x, y), target = PRESSED[name]
+    env = envs_mjx.make(name, max_contacts=None)
+    qpos = np.tile(env.mj_model.qpos0, (2, 1))
+    qpos[:, :2] = [x, y]
+    torques = 0.3 * np.random.default_rng(0).uniform(-30, 30, (2, 10, 8))
+    targets = np.tile(np.asarray(target), (10, 1))
+    cap = envs_mjx.make(name).config.max_contacts
+    free = rollouts(env, qpos, torques, np.zeros((2, 2)), targets)
+    capped = rollouts(envs_mjx.make(name, max_contacts=cap), qpos, torques, np.zeros((2, 2)), targets)
+    assert free["within"].max() >= 5 and capped["within"].max() < cap
+    np.testing.assert_allclose(capped["qpos"], free["qpos"], atol=1e-4)
+
+
 # ---------------------------------------------------------------- geometry (C MuJoCo)
 
 
@@ -327,20 +369,8 @@ def test_antfall_block_fills_chasm_flush():
     assert d.xpos[block][2] + half_z == pytest.approx(4.0, abs=0.05)  # and stays there
 
 
-# A path a 12 N horizontal pull on the torso (about the ant's floor friction) drags the
-# ant along in AntFall: to the block's south face, north pushing the block into the
-# chasm, across on it, then west to the goal on the far platform. (target xy, steps)
-# The push lasts until the block sits at its slide limit and drops (about 300 steps).
-ANTFALL_PATH = (((8.0, 2.0), 200), ((8.0, 11.0), 300), ((8.0, 16.0), 200),
-                ((8.0, 22.0), 200), ((0.0, 27.0), 300))
-DRAG_N = 12.0
-
-
-def drag_force(xy: np.ndarray, vel: np.ndarray, target, fmax: float = DRAG_N) -> np.ndarray:
-    """A PD pull of the torso towards ``target``, capped at ``fmax`` newtons."""
-    f = 20.0 * (np.asarray(target) - xy) - 8.0 * vel
-    n = np.linalg.norm(f)
-    return f * (fmax / n) if n > fmax else f
+ANTFALL_PATH = SOLUTION_PATHS["antfall"]
+ANTPUSH_PATH = SOLUTION_PATHS["antpush"]
 
 
 def drag_c(m, d, path) -> np.ndarray:
@@ -393,17 +423,23 @@ def test_antfall_fallen_block_carries_the_ant():
     assert d.qpos[2] > 4.2
 
 
-def drag_mjx(compiled: Compiled, path):
+def drag_mjx(compiled: Compiled, path, noisy: bool = True):
     """Drag every env of the batch along ``path`` through the MJX env's compiled step, the
-    goal set to the eval goal; returns the final state and the lowest torso z seen."""
+    goal set to the eval goal; returns the final state, the lowest torso z seen and the
+    most contacts within margin in any physics step (the env's ``contacts`` metric).
+    ``noisy=False`` starts every env at the model's initial state, as the C tests do."""
     env = compiled.env
     keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
     state = compiled.reset(keys)
+    if not noisy:
+        data = state.pipeline_state
+        qpos0 = jnp.broadcast_to(jnp.asarray(env.mj_model.qpos0, jnp.float32), data.qpos.shape)
+        state = state.replace(pipeline_state=data.replace(qpos=qpos0, qvel=jnp.zeros_like(data.qvel)))
     goal = jnp.broadcast_to(jnp.asarray(env.eval_goal), (BATCH, env.goal_dims))
     state = state.replace(info={**state.info, "goal": goal})
     torso = env.mj_model.body("torso").id
     zero = jnp.zeros((BATCH, env.action_size))
-    min_z = np.inf
+    min_z, most = np.inf, 0.0
     for target, steps in path:
         for _ in range(steps):
             data = state.pipeline_state
@@ -413,23 +449,37 @@ def drag_mjx(compiled: Compiled, path):
             xfrc[:, torso, :2] = force
             state = compiled.step(state.replace(pipeline_state=data.replace(xfrc_applied=xfrc)), zero)
             min_z = min(min_z, float(np.asarray(state.pipeline_state.qpos[:, 2]).min()))
-    return state, min_z
+            most = max(most, float(np.asarray(state.metrics["contacts"]).max()))
+    return state, min_z, most
+
+
+def assert_below_contact_cap(env, most: float) -> None:
+    """The scripted solution never fills the env's contact cap: the cap dropped nothing."""
+    assert most >= 3  # feet on the ground: the metric counts real contacts
+    assert env.config.max_contacts is None or most < env.config.max_contacts, most
 
 
 @pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
 def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
     """The dragged-ant path of the C test, in the MJX env itself (its compiled step):
-    the env's own success metric turns on at the eval goal."""
-    state, min_z = drag_mjx(compiled, ANTFALL_PATH)
+    the env's own success metric turns on at the eval goal. From the C test's start: from
+    noisy starts the same pull fails about a third of the time (README, "Blocks": the
+    shoved block overshoots its soft slide limit and jams on the far edge)."""
+    state, min_z, most = drag_mjx(compiled, ANTFALL_PATH, noisy=False)
+    assert_below_contact_cap(compiled.env, most)
     qpos = np.asarray(state.pipeline_state.qpos)
     np.testing.assert_allclose(qpos[:, 16], -4.0, atol=0.05)  # every block fell in flush
     assert min_z > 3.8
     np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
 
 
-# AntPush by the same 12 N pull: west, north beside the block, east pushing the block
-# into the dead-end cell on the right, then north up the corridor to the goal.
-ANTPUSH_PATH = (((-8.0, 0.0), 200), ((-8.0, 8.0), 200), ((4.0, 8.0), 500), ((0.0, 19.0), 300))
+def test_antmaze_is_solvable_by_a_dragged_ant():
+    """The scripted route around the U reaches AntMaze's eval goal (C MuJoCo)."""
+    env, m, d = fresh("antmaze")
+    drag_c(m, d, SOLUTION_PATHS["antmaze"])
+    distance = np.linalg.norm(d.qpos[:2] - np.asarray(env.eval_goal))
+    assert distance < env.success_radius, distance
+    assert d.qpos[1] > 12.0  # it went round the inner wall, not through it
 
 
 def test_antpush_is_solvable_by_a_dragged_ant():
@@ -455,7 +505,8 @@ def test_antpush_greedy_route_jams_the_block():
 @pytest.mark.parametrize("compiled", ["antpush"], indirect=True)
 def test_mjx_antpush_is_solvable_by_a_dragged_ant(compiled: Compiled):
     """The AntPush path in the MJX env: its success metric turns on at the eval goal."""
-    state, _ = drag_mjx(compiled, ANTPUSH_PATH)
+    state, _, most = drag_mjx(compiled, ANTPUSH_PATH)
+    assert_below_contact_cap(compiled.env, most)
     qpos = np.asarray(state.pipeline_state.qpos)
     assert np.all(qpos[:, 15] > 7.5), qpos[:, 15:17]
     np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
