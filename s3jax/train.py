@@ -164,6 +164,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
     n_mdn = config.mdn_updates_per_period()
     steps_per_episode = T * n
     truncation = config.time_limit == "truncation"
+    # A contact-capped env (envs_mjx PhysicsConfig.max_contacts) reports how often a step
+    # filled the cap, the one case in which the cap can have dropped a contact.
+    contact_cap = getattr(getattr(env, "config", None), "max_contacts", None)
 
     def init(key: jnp.ndarray, hyper: HyperArrays) -> TrainState:
         del hyper  # initial state does not depend on coefficients
@@ -310,7 +313,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 reward=hi.worker_reward(obs[:, :gd], subgoal, next_obs[:, :gd]),
                 next_obs=hi.worker_observation(next_obs, next_subgoal), terminal=terminal,
             )
-            out = (transition, obs, action, next_state.reward, next_state.metrics["distance"])
+            contacts = next_state.metrics.get("contacts", jnp.zeros(n))
+            out = (transition, obs, action, next_state.reward, next_state.metrics["distance"],
+                   contacts)
             return (next_state, next_subgoal), out
 
         keys = jax.random.split(key, c)
@@ -334,7 +339,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 agent, obs0, goal, jax.random.split(k_g, n), hyper.manager_noise
             )
             last = m == periods - 1
-            env_state, (w_tr, obs_seq, act_seq, r_ext, dist) = worker_steps(
+            env_state, (w_tr, obs_seq, act_seq, r_ext, dist, contacts) = worker_steps(
                 agent, env_state, subgoal, k_w, hyper.worker_noise, last
             )
             steps_after = global_episode * steps_per_episode + (m + 1) * c * n
@@ -376,6 +381,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 "worker/reward": w_tr.reward.mean(),
                 "learning": learning.astype(jnp.float32),
             }
+            if contact_cap is not None:
+                metrics["env/at_contact_cap"] = (contacts >= contact_cap).mean()
             positions = jnp.concatenate([obs_seq[:, :, :gd], env_state.obs[None, :, :gd]], 0)
             return (ts, env_state, phi, key), (metrics, dist, positions[:-1])
 
@@ -465,6 +472,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         def upright(s):
             return s.metrics["upright"] if upright_known else jnp.ones(e)
 
+        def contacts(s):
+            return s.metrics.get("contacts", jnp.zeros(e))
+
         def period(env_state, _):
             obs0, goal = env_state.obs, env_state.info["goal"]
             subgoal = jax.vmap(manager_act, in_axes=(None, 0, 0, 0, None))(
@@ -478,13 +488,14 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 )
                 s2 = jax.vmap(env.step)(s, action)
                 g2 = hi.subgoal_transition(s.obs[:, :gd], g, s2.obs[:, :gd])
-                return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd], upright(s2))
+                return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd], upright(s2), contacts(s2))
 
-            (env_state, _), (dist, pos, up) = jax.lax.scan(
+            (env_state, _), (dist, pos, up, con) = jax.lax.scan(
                 step, (env_state, subgoal), None, length=c)
-            return env_state, (dist, pos, up, obs0, subgoal)
+            return env_state, (dist, pos, up, con, obs0, subgoal)
 
-        _, (dist, pos, up, obs_m, subgoals) = jax.lax.scan(period, states, None, length=periods)
+        _, (dist, pos, up, con, obs_m, subgoals) = jax.lax.scan(
+            period, states, None, length=periods)
         starts = obs_m[..., :gd]
         targets = starts + subgoals
         dist = dist.reshape(T, e)
@@ -500,6 +511,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         up = up.reshape(T, e)
         if upright_known:
             metrics["eval/flipped_final"] = (up[-1] < 0).mean()
+        if contact_cap is not None:
+            metrics["eval/max_contacts"] = con.max()
+            metrics["eval/at_contact_cap"] = (con >= contact_cap).mean()
         trajectory = {
             "positions": jnp.swapaxes(pos.reshape(T, e, gd), 0, 1),
             "subgoal_starts": jnp.swapaxes(starts, 0, 1),

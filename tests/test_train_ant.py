@@ -46,3 +46,7 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     assert upright.shape == (3, TINY_ANT["num_eval_episodes"], 500)
     assert np.all(np.abs(upright) <= 1 + 1e-5) and np.all(upright[:, :, 0] > 0.5)
     np.testing.assert_allclose(ev["eval/flipped_final"], (upright[:, :, -1] < 0).mean(1))
+    # and whether a physics step filled the env's contact cap (it must not: README)
+    assert np.all(metrics["env/at_contact_cap"] == 0)
+    assert np.all(ev["eval/at_contact_cap"] == 0)
+    assert np.all(ev["eval/max_contacts"] >= 3) and np.all(ev["eval/max_contacts"] < 16)
