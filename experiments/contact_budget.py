@@ -40,15 +40,10 @@ if __package__ in (None, ""):  # run as a file: import this checkout's packages
 
 import envs_mjx
 from envs_mjx import scripted
+from envs_mjx.ant_maze import contacts_within_margin
 from experiments.envs_physics_check import starts
 
 SUBSTEPS = 5
-
-
-def within_margin(d: mjx.Data) -> jax.Array:
-    """Number of contacts of `d` that are within margin, i.e. that can carry force."""
-    c = d._impl.contact
-    return jnp.sum(c.dist - c.includemargin < 0)
 
 
 def rollouts(env, qpos: np.ndarray, torques: np.ndarray, pushes: np.ndarray,
@@ -70,7 +65,7 @@ def rollouts(env, qpos: np.ndarray, torques: np.ndarray, pushes: np.ndarray,
 
             def sub(d, _):
                 d = mjx.step(mx, d)
-                return d, within_margin(d)
+                return d, contacts_within_margin(d)
 
             d, n = jax.lax.scan(sub, d, None, length=SUBSTEPS)
             return d, (d.qpos, n)
@@ -127,12 +122,11 @@ def main() -> None:
         for kind in ("pushed", "dragged"):
             qpos, torques, pushes, targets = scenario_inputs(name, kind, a.batch, a.steps, a.push, a.seed)
             t0 = time.time()
-            env = envs_mjx.make(name)
+            env = envs_mjx.make(name, max_contacts=None)
             ref = rollouts(env, qpos, torques, pushes, targets)
             n = ref["within"]
             row = {"env": name, "rollouts": f"{kind}, {a.batch} x {torques.shape[1]}",
-                   "slots": env.mjx_model.nconmax if hasattr(env.mjx_model, "nconmax") else
-                   mjx.make_data(env.mjx_model)._impl.contact.dist.shape[0],
+                   "slots": mjx.make_data(env.mjx_model)._impl.contact.dist.shape[0],
                    "max": int(n.max()), "p99.9": float(np.percentile(n, 99.9)),
                    "mean": float(n.mean()), "s": time.time() - t0}
             if a.cap is not None:
