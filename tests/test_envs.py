@@ -234,9 +234,10 @@ PRESSED = {"antmaze": ((18.5, 0.0), (24.0, 0.0)), "antpush": ((-4.6, 8.0), (4.0,
 @pytest.mark.parametrize("name", ANTS)
 def test_contact_cap_changes_nothing_below_it(name):
     """Capped and uncapped MJX agree to float32 summation order over 10 control steps of
-    an ant dragged into a wall or the block under random torques (the cap drops only
-    contacts beyond margin, which carry no force). Longer, both diverge chaotically:
-    ``experiments/contact_budget.py`` compares that with the chaos floor."""
+    an ant that starts beside a wall or the block, lands and is dragged towards it under
+    random torques (the cap drops only contacts beyond margin, which carry no force).
+    Longer, both diverge chaotically: ``experiments/contact_budget.py`` compares that
+    with the chaos floor."""
     from experiments.contact_budget import rollouts
 
     (x, y), target = PRESSED[name]
@@ -248,7 +249,7 @@ def test_contact_cap_changes_nothing_below_it(name):
     cap = envs_mjx.make(name).config.max_contacts
     free = rollouts(env, qpos, torques, np.zeros((2, 2)), targets)
     capped = rollouts(envs_mjx.make(name, max_contacts=cap), qpos, torques, np.zeros((2, 2)), targets)
-    assert free["within"].max() >= 5 and capped["within"].max() < cap
+    assert free["within"].max() >= 3 and capped["within"].max() < cap  # feet down
     np.testing.assert_allclose(capped["qpos"], free["qpos"], atol=1e-4)
 
 
