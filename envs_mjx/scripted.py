@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
+
+from envs_mjx.ant_maze import N_FRAMES
 
 DRAG_N = 12.0
 
@@ -40,3 +43,15 @@ def drag_force(xy, vel, target, fmax: float = DRAG_N):
 def waypoint_targets(path) -> np.ndarray:
     """The (T, 2) per-control-step targets of a path of (target, steps) legs."""
     return np.concatenate([np.tile(np.asarray(t, np.float64), (n, 1)) for t, n in path])
+
+
+def drag_c(m: mujoco.MjModel, d: mujoco.MjData, path) -> np.ndarray:
+    """Drag the ant along ``path`` in C MuJoCo (``d`` in place, N_FRAMES physics steps per
+    control step, as the envs); returns the (T, nq) qpos after every control step."""
+    torso, qpos = m.body("torso").id, []
+    for target, steps in path:
+        for _ in range(steps):
+            d.xfrc_applied[torso, :2] = drag_force(d.qpos[:2], d.qvel[:2], target)
+            mujoco.mj_step(m, d, nstep=N_FRAMES)
+            qpos.append(d.qpos.copy())
+    return np.asarray(qpos)

@@ -13,7 +13,7 @@ from mujoco import mjx
 
 import envs_mjx
 from envs_mjx.layouts import CHASM, WALL, S, get_layout
-from envs_mjx.scripted import SOLUTION_PATHS, drag_force
+from envs_mjx.scripted import SOLUTION_PATHS, drag_c, drag_force
 
 ANTS = ("antmaze", "antpush", "antfall")
 BATCH = 4
@@ -374,17 +374,6 @@ ANTFALL_PATH = SOLUTION_PATHS["antfall"]
 ANTPUSH_PATH = SOLUTION_PATHS["antpush"]
 
 
-def drag_c(m, d, path) -> np.ndarray:
-    """Drag the ant along ``path`` in C MuJoCo; returns the torso z of every control step."""
-    torso, zs = m.body("torso").id, []
-    for target, steps in path:
-        for _ in range(steps):
-            d.xfrc_applied[torso, :2] = drag_force(d.qpos[:2], d.qvel[:2], target)
-            mujoco.mj_step(m, d, nstep=5)
-            zs.append(d.qpos[2])
-    return np.asarray(zs)
-
-
 def fresh(name: str):
     """An env, its C MuJoCo model and a data at the initial state."""
     env = envs_mjx.make(name)
@@ -395,7 +384,7 @@ def test_antfall_is_solvable_by_a_dragged_ant():
     """Issue 5's check that AntFall can be solved at this physics: pushed in, the block
     carries the ant across the chasm to within the success radius of the eval goal."""
     env, m, d = fresh("antfall")
-    zs = drag_c(m, d, ANTFALL_PATH)
+    zs = drag_c(m, d, ANTFALL_PATH)[:, 2]
     assert d.qpos[15] == pytest.approx(8.0, abs=0.05)  # block slid over the chasm
     assert d.qpos[16] == pytest.approx(-4.0, abs=0.05)  # dropped, top flush at z = 4
     assert zs.min() > 3.8  # never fell: the ant crossed at platform height
@@ -406,9 +395,26 @@ def test_antfall_is_solvable_by_a_dragged_ant():
 def test_antfall_needs_the_block():
     """The same pull straight north across the chasm drops the ant in: no success."""
     env, m, d = fresh("antfall")
-    zs = drag_c(m, d, (((0.0, 27.0), 500),))
+    zs = drag_c(m, d, (((0.0, 27.0), 500),))[:, 2]
     assert zs.min() < 1.5  # in the chasm, 4 below the platforms
     assert np.linalg.norm(d.qpos[:3] - np.asarray(env.eval_goal)) > env.success_radius
+
+
+def test_antfall_block_overshoots_its_soft_limit():
+    """README, "Blocks": the scripted pull shoves the block past a slide of 8.04, where it
+    can hang on the far platform, from every noisy start (the reason the solvability
+    tests start noiseless); the noise draws stay within the envs' reset bounds."""
+    from experiments.block_drag import drag_from, noisy_start
+
+    env = envs_mjx.make("antfall")
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        d = noisy_start(env.mj_model, rng)
+        off = np.r_[0:3, 7:15]  # all but the quaternion, which is normalised after the draw
+        assert np.abs(d.qpos[off] - env.mj_model.qpos0[off]).max() <= 0.1 + 1e-9
+        assert np.linalg.norm(d.qpos[3:7]) == pytest.approx(1.0)
+        row = drag_from(env, d)
+        assert row["peak_slide"] > 8.04, row
 
 
 def test_antfall_fallen_block_carries_the_ant():
