@@ -11,7 +11,9 @@ import functools
 from collections.abc import Callable
 from typing import Any
 
-from envs_mjx import ant_maze, layouts, point_maze
+from envs_mjx import ant_maze, cpu_lapack, layouts, point_maze
+
+cpu_lapack.install()  # jaxlib 0.10's batched LAPACK can deadlock the CPU (cpu_lapack.py)
 
 
 def _ant(name: str) -> Callable[[Any], ant_maze.AntMazeEnv]:
