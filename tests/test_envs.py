@@ -401,9 +401,10 @@ def test_antfall_needs_the_block():
 
 
 def test_antfall_block_overshoots_its_soft_limit():
-    """README, "Blocks": the scripted pull shoves the block past a slide of 8.04, where it
-    can hang on the far platform, from every noisy start (the reason the solvability
-    tests start noiseless); the noise draws stay within the envs' reset bounds."""
+    """README, "Blocks": from noisy starts the scripted pull shoves the block past a
+    slide of 8.04, where it can hang on the far platform (all 40 starts of
+    `experiments/block_drag.py`; here its first 3), the reason the solvability tests
+    start noiseless. The noise draws stay within the envs' reset bounds."""
     from experiments.block_drag import drag_from, noisy_start
 
     env = envs_mjx.make("antfall")
