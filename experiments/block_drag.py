@@ -5,12 +5,11 @@ north edge rests on the far platform and it hangs half-dropped, leaving a gap on
 near side. Its slide limit at 8 is soft (MuJoCo's default solref), so a block shoved
 hard overshoots it. This script drags the ant along the task's scripted solution
 (`envs_mjx.scripted`, a 12 N PD pull on the torso) in C MuJoCo from `--starts` starts
-drawn with the envs' reset noise (qpos uniform +-RESET_QPOS_NOISE, qvel normal
-RESET_QVEL_NOISE, as `AntMazeEnv.reset`), and counts per start:
+drawn by the env's own `reset` (its qpos and qvel noise), and counts per start:
 
 - the block's peak y slide and where it ended (flush: fallen to z slide -4 +- 0.05);
 - whether the ant ended within the success radius of the eval goal (crossed) and
-  whether it fell (torso z below 3 after the block leg, i.e. into the chasm).
+  whether it fell (torso z ever below 3, i.e. into the chasm).
 
 For AntPush it reports the same with the block's x/y slides. The zero-noise start,
 the model's initial state, is what the solvability tests use.
@@ -25,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import mujoco
 import numpy as np
 
@@ -33,19 +33,20 @@ if __package__ in (None, ""):  # run as a file: import this checkout's packages
 
 import envs_mjx
 from envs_mjx import scripted
-from envs_mjx.ant_maze import ANT_NQ, ANT_NV, RESET_QPOS_NOISE, RESET_QVEL_NOISE
+from envs_mjx.ant_maze import ANT_NQ
 
 FLUSH_TOL = 0.05
 
 
-def noisy_start(m: mujoco.MjModel, rng: np.random.Generator | None) -> mujoco.MjData:
-    """A data at the model's initial state plus the envs' reset noise (none for rng None)."""
-    d = mujoco.MjData(m)
-    if rng is not None:
-        d.qpos[:ANT_NQ] += rng.uniform(-RESET_QPOS_NOISE, RESET_QPOS_NOISE, ANT_NQ)
-        d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
-        d.qvel[:ANT_NV] = RESET_QVEL_NOISE * rng.standard_normal(ANT_NV)
-    return d
+def noisy_starts(env, n: int, seed: int) -> list[mujoco.MjData]:
+    """n C MuJoCo datas at the env's own reset draws (one compiled `vmap(env.reset)`)."""
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(seed), n))
+    data, datas = states.pipeline_state, []
+    for qpos, qvel in zip(np.asarray(data.qpos), np.asarray(data.qvel), strict=True):
+        d = mujoco.MjData(env.mj_model)
+        d.qpos[:], d.qvel[:] = qpos, qvel
+        datas.append(d)
+    return datas
 
 
 def drag_from(env, d: mujoco.MjData) -> dict[str, float]:
@@ -75,10 +76,9 @@ def main() -> None:
     if args.starts < 1:
         p.error("--starts must be at least 1")
     env = envs_mjx.make(args.env)
-    rng = np.random.default_rng(args.seed)
     t0 = time.perf_counter()
-    clean = drag_from(env, noisy_start(env.mj_model, None))
-    rows = [drag_from(env, noisy_start(env.mj_model, rng)) for _ in range(args.starts)]
+    clean = drag_from(env, mujoco.MjData(env.mj_model))
+    rows = [drag_from(env, d) for d in noisy_starts(env, args.starts, args.seed)]
     secs = time.perf_counter() - t0
     keys = list(clean)
     print(f"{args.env}: scripted drag (C MuJoCo {mujoco.__version__}), {args.starts} noisy starts, "

@@ -405,12 +405,10 @@ def test_antfall_block_overshoots_its_soft_limit():
     slide of 8.04, where it can hang on the far platform (all 40 starts of
     `experiments/block_drag.py`; here its first 3), the reason the solvability tests
     start noiseless. The noise draws stay within the envs' reset bounds."""
-    from experiments.block_drag import drag_from, noisy_start
+    from experiments.block_drag import drag_from, noisy_starts
 
     env = envs_mjx.make("antfall")
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        d = noisy_start(env.mj_model, rng)
+    for d in noisy_starts(env, 3, seed=0):
         off = np.r_[0:3, 7:15]  # all but the quaternion, which is normalised after the draw
         assert np.abs(d.qpos[off] - env.mj_model.qpos0[off]).max() <= 0.1 + 1e-9
         assert np.linalg.norm(d.qpos[3:7]) == pytest.approx(1.0)
