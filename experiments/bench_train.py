@@ -150,6 +150,45 @@ def bench(env_name: str, members: int, num_envs: int, worker_utd: float, base: T
     }
 
 
+def parts_table(r: dict, eval_episodes: int) -> list[str]:
+    """The markdown lines of one row's ``--parts`` profile.
+
+    The rest (acting, dispersion, inserts, adjacency) is the epoch less physics and the
+    update parts. Parts compiled apart can add up to more than the fused epoch, where
+    XLA overlaps or fuses them; then the rest is not measurable by subtraction and the
+    table says so instead of printing a negative time.
+    """
+    q = r["parts"]
+    measured = r["env_only_s"] + q["worker"] + q["manager"] + q["mdn"]
+    rest = r["epoch_s"] - measured
+    pieces = [
+        ("physics (env-only rollout)", r["env_only_s"]),
+        ("worker gradient steps, sampling included", q["worker"]),
+        ("  of which replay sampling alone", q["worker sampling"]),
+        ("manager gradient steps, off-policy correction included", q["manager"]),
+        ("MDN gradient steps", q["mdn"]),
+    ]
+    lines = [
+        f"\n{r['env']} P={r['P']} N={r['N']} worker UTD {r['utd']:g}: the epoch's parts, "
+        "each compiled apart, all members at once",
+        "",
+        "| part | s per epoch | share of the epoch |",
+        "|---|---|---|",
+        *(f"| {name} | {sec:.2f} | {sec / r['epoch_s']:.0%} |" for name, sec in pieces),
+    ]
+    name = "the rest: acting, dispersion, inserts, adjacency (epoch less the above)"
+    if rest >= 0:
+        lines.append(f"| {name} | {rest:.2f} | {rest / r['epoch_s']:.0%} |")
+    else:
+        lines.append(
+            f"| {name} | not measurable: the parts apart sum to {measured:.2f} s, "
+            f"{-rest:.2f} s more than the fused epoch | |"
+        )
+    lines.append(f"| one evaluation ({eval_episodes} episodes per member) | "
+                 f"{q['evaluation']:.2f} | (per evaluation) |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="antmaze,antpush,antfall")
@@ -193,27 +232,8 @@ def main() -> None:
             f"{r['env_only_s']:.2f} | {r['overhead']:.1f}x | {r['peak_gib']:.1f} |"
         )
     for r in rows:
-        if not r["parts"]:
-            continue
-        q = r["parts"]
-        rest = r["epoch_s"] - r["env_only_s"] - q["worker"] - q["manager"] - q["mdn"]
-        lines += [
-            f"\n{r['env']} P={r['P']} N={r['N']} worker UTD {r['utd']:g}: the epoch's parts, "
-            "each compiled apart, all members at once",
-            "",
-            "| part | s per epoch | share of the epoch |",
-            "|---|---|---|",
-            *(f"| {name} | {sec:.2f} | {sec / r['epoch_s']:.0%} |" for name, sec in (
-                ("physics (env-only rollout)", r["env_only_s"]),
-                ("worker gradient steps, sampling included", q["worker"]),
-                ("  of which replay sampling alone", q["worker sampling"]),
-                ("manager gradient steps, off-policy correction included", q["manager"]),
-                ("MDN gradient steps", q["mdn"]),
-                ("the rest: acting, dispersion, inserts, adjacency (epoch less the above)", rest),
-            )),
-            f"| one evaluation ({base.num_eval_episodes} episodes per member) | "
-            f"{q['evaluation']:.2f} | (per evaluation) |",
-        ]
+        if r["parts"]:
+            lines += parts_table(r, base.num_eval_episodes)
     # Cost of one worker gradient step, from two UTDs at the same shape.
     for i in range(len(rows) - 1):
         a_, b_ = rows[i], rows[i + 1]

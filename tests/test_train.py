@@ -88,8 +88,8 @@ def test_the_epochs_learning_steps_are_exposed_and_each_moves_its_own_level(popu
     assert np.isfinite(float(nll))
 
 
-def test_bench_parts_time_every_piece_of_the_epoch(population):
-    """``experiments/bench_train.py --parts`` on the CPU: every part compiles and runs."""
+def _bench_train():
+    """``experiments/bench_train.py`` as a module (it is a script, not a package)."""
     import importlib.util
     from pathlib import Path
 
@@ -97,10 +97,31 @@ def test_bench_parts_time_every_piece_of_the_epoch(population):
     spec = importlib.util.spec_from_file_location("bench_train", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_bench_parts_time_every_piece_of_the_epoch(population):
+    """``experiments/bench_train.py --parts`` on the CPU: every part compiles and runs."""
+    bench = _bench_train()
     trainer, hypers, state, _, _ = population
     parts = bench.parts_s(trainer, state, hypers)
     assert set(parts) == {"worker", "worker sampling", "manager", "mdn", "evaluation"}
     assert all(np.isfinite(v) and v > 0 for v in parts.values()), parts
+
+
+def test_bench_parts_table_never_prints_a_negative_rest():
+    """Parts timed apart can sum past the fused epoch (the H100 AntFall profile of
+    2026-12-15: 38.3 s of parts in a 32.7 s epoch); the table then says the rest is not
+    measurable instead of printing -5.59 s, and prints the rest where it is positive."""
+    bench = _bench_train()
+    row = {"env": "antfall", "P": 15, "N": 256, "utd": 0.1, "epoch_s": 32.72,
+           "env_only_s": 19.65, "parts": {"worker": 10.23, "worker sampling": 0.21,
+                                          "manager": 7.58, "mdn": 0.85, "evaluation": 6.41}}
+    over = "\n".join(bench.parts_table(row, 50))
+    assert "-5.59" not in over and "not measurable" in over and "38.31 s" in over
+    row["epoch_s"] = 40.0
+    under = "\n".join(bench.parts_table(row, 50))
+    assert "not measurable" not in under and "| 1.69 | 4% |" in under
 
 
 def test_three_algorithms_differ_only_by_coefficients(population):
