@@ -48,6 +48,9 @@ class PhysicsConfig:
       `max_contact_points`); None keeps every candidate. A contact farther than its
       margin adds no force, so a cap at or above the number within margin changes
       nothing: it only shrinks the constraint rows MJX allocates (README: "Contact cap").
+    solimp: the default geom solimp, three numbers as MJCF writes them; None is the
+      SPEC's: ".995 .995 .01" in a maze with a movable block (ant geoms included),
+      ".8 .8 .01" without. Another value is a physics study, not the benchmark.
     """
 
     integrator: Literal["euler", "implicitfast", "rk4"] = "euler"
@@ -58,6 +61,7 @@ class PhysicsConfig:
     frictionless_walls: bool = False
     contacts: Literal["pruned", "hiro"] = "pruned"
     max_contacts: int | None = None
+    solimp: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -239,7 +243,9 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     pruned = config.contacts == "pruned"
     block_bits = [2 ** (k + 1) for k in range(len(layout.blocks))]
     reaches = [block_reach(layout, b) for b in layout.blocks]
-    solimp = ".995 .995 .01" if layout.blocks else ".8 .8 .01"
+    solimp = config.solimp or (".995 .995 .01" if layout.blocks else ".8 .8 .01")
+    if len(solimp.split()) != 3:
+        raise ValueError(f"solimp must be three numbers (dmin dmax width), got {solimp!r}")
     flags = "" if config.eulerdamp else '<flag eulerdamp="disable"/>'
     if config.max_contacts is not None and config.max_contacts < 1:
         raise ValueError(f"max_contacts must be a positive count or None, got {config.max_contacts}")

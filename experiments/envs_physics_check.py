@@ -45,6 +45,14 @@ VARIANTS: dict[str, dict] = {
     "euler, iter 4 ls 8, frictionless walls": dict(integrator="euler", iterations=4,
                                                    ls_iterations=8, frictionless_walls=True),
     "rk4, HIRO-literal contacts": dict(integrator="rk4", iterations=100, ls_iterations=50, contacts="hiro"),
+    # The SPEC's contact softness, swapped: stiff (with a block) against soft (without).
+    "euler, iterations 10 ls 10, solimp .995": dict(integrator="euler", iterations=10,
+                                                   ls_iterations=10, solimp=".995 .995 .01"),
+    "euler, iterations 10 ls 10, solimp .8": dict(integrator="euler", iterations=10,
+                                                 ls_iterations=10, solimp=".8 .8 .01"),
+    "rk4, solimp .995": dict(integrator="rk4", iterations=100, ls_iterations=50,
+                             solimp=".995 .995 .01"),
+    "rk4, solimp .8": dict(integrator="rk4", iterations=100, ls_iterations=50, solimp=".8 .8 .01"),
 }
 
 

@@ -225,6 +225,18 @@ def test_contact_cap_sizes_the_contact_slots():
         envs_mjx.make("antpush", max_contacts=0)
 
 
+def test_solimp_default_is_the_specs_and_can_be_swapped():
+    """SPEC 2: every geom is stiff (solimp .995) in a maze with a movable block, soft (.8)
+    without; ``solimp=`` swaps it for a physics study; a malformed value is refused."""
+    firsts = {name: envs_mjx.make(name).mj_model.geom_solimp[:, 0] for name in ANTS}
+    assert np.allclose(firsts["antmaze"], 0.8)
+    assert np.allclose(firsts["antpush"], 0.995) and np.allclose(firsts["antfall"], 0.995)
+    soft = envs_mjx.make("antfall", solimp=".8 .8 .01").mj_model.geom_solimp
+    assert np.allclose(soft[:, :3], [0.8, 0.8, 0.01])
+    with pytest.raises(ValueError, match="solimp"):
+        envs_mjx.make("antfall", solimp=".8 .8")
+
+
 # Starts pulled into a wall (AntMaze) or a block (AntPush, AntFall): (start xy, target xy).
 PRESSED = {"antmaze": ((18.5, 0.0), (24.0, 0.0)), "antpush": ((-4.6, 8.0), (4.0, 8.0)),
            "antfall": ((8.0, 2.5), (8.0, 11.0))}
