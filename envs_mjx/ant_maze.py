@@ -16,7 +16,7 @@ from mujoco import mjx
 from envs_mjx.layouts import Layout
 from envs_mjx.mjcf import PhysicsConfig, build_model, build_xml
 
-N_FRAMES = 5  # physics steps per control step (SPEC 1)
+N_FRAMES = PhysicsConfig().substeps  # physics steps per control step by default (SPEC 1)
 EPISODE_LENGTH = 500
 ACTION_LIMIT = 30.0
 SUCCESS_DISTANCE = 5.0
@@ -74,8 +74,8 @@ class AntMazeEnv(Env):
         self.action_limit = ACTION_LIMIT
         self.success_radius = SUCCESS_DISTANCE
         self.xml: str = build_xml(layout, self.config)  # saved beside checkpoints
-        self.n_frames = N_FRAMES
-        self.dt = N_FRAMES * float(self.mj_model.opt.timestep)
+        self.n_frames = self.config.substeps
+        self.dt = self.n_frames * float(self.mj_model.opt.timestep)
         self._qpos0 = jnp.asarray(self.mj_model.qpos0, jnp.float32)
 
     @property
@@ -122,7 +122,7 @@ class AntMazeEnv(Env):
         )
 
     def step(self, state: State, action: jax.Array) -> State:
-        """N_FRAMES physics steps under the clipped torques; t += 1."""
+        """``n_frames`` physics steps under the clipped torques; t += 1."""
         ctrl = jnp.clip(action, -ACTION_LIMIT, ACTION_LIMIT)
         data = state.pipeline_state.replace(ctrl=ctrl)
         def substep(_, carry):
@@ -130,7 +130,7 @@ class AntMazeEnv(Env):
             d = mjx.step(self.mjx_model, d)
             return d, jnp.maximum(most, contacts_within_margin(d))
 
-        data, contacts = jax.lax.fori_loop(0, N_FRAMES, substep, (data, jnp.zeros((), jnp.float32)))
+        data, contacts = jax.lax.fori_loop(0, self.n_frames, substep, (data, jnp.zeros((), jnp.float32)))
         t = state.info["t"] + 1
         obs = self._obs(data, t)
         reward, metrics = self._task(obs, state.info["goal"])

@@ -18,6 +18,7 @@ from envs_mjx.layouts import CHASM, WALL, WALL_HEIGHT, Block, Layout, S
 
 ANT_Z = 0.75  # torso height above the ground the ant stands on
 GEOM_MARGIN = 0.01
+CONTROL_DT = 0.1  # seconds per control step (SPEC 1: 5 physics steps of 0.02)
 # contype/conaffinity bits: ant geoms carry ANT_BIT in contype only (no self-collision);
 # static geoms (floor, wall/platform boxes) carry it in conaffinity; block k uses bit 2**(k+1).
 ANT_BIT = 1
@@ -48,6 +49,8 @@ class PhysicsConfig:
       `max_contact_points`); None keeps every candidate. A contact farther than its
       margin adds no force, so a cap at or above the number within margin changes
       nothing: it only shrinks the constraint rows MJX allocates (README: "Contact cap").
+    substeps: physics steps per 0.1 s control step, each of 0.1 / substeps s (SPEC: 5 of
+      0.02). More substeps of a cheaper integrator are the other way towards RK4.
     solimp: the default geom solimp, three numbers as MJCF writes them; None is the
       SPEC's: ".995 .995 .01" in a maze with a movable block (ant geoms included),
       ".8 .8 .01" without. Another value is a physics study, not the benchmark.
@@ -62,6 +65,7 @@ class PhysicsConfig:
     contacts: Literal["pruned", "hiro"] = "pruned"
     max_contacts: int | None = None
     solimp: str | None = None
+    substeps: int = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -238,12 +242,20 @@ def _block_xml(layout: Layout, k: int, block: Block, pruned: bool) -> str:
     )
 
 
+def substeps_of(model: mujoco.MjModel) -> int:
+    """Physics steps per control step of a model built here (its timestep's share of
+    CONTROL_DT)."""
+    return round(CONTROL_DT / float(model.opt.timestep))
+
+
 def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     """MJCF of the HIRO ant in `layout` with the physics settings of `config`."""
     pruned = config.contacts == "pruned"
     block_bits = [2 ** (k + 1) for k in range(len(layout.blocks))]
     reaches = [block_reach(layout, b) for b in layout.blocks]
     solimp = config.solimp or (".995 .995 .01" if layout.blocks else ".8 .8 .01")
+    if config.substeps < 1:
+        raise ValueError(f"substeps must be a positive count, got {config.substeps}")
     if len(solimp.split()) != 3:
         raise ValueError(f"solimp must be three numbers (dmin dmax width), got {solimp!r}")
     flags = "" if config.eulerdamp else '<flag eulerdamp="disable"/>'
@@ -281,7 +293,7 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     blocks = [_block_xml(layout, k, b, pruned) for k, b in enumerate(layout.blocks)]
     return f"""<mujoco model="{layout.name}">
 <compiler angle="degree" inertiafromgeom="true"/>
-<option timestep="0.02" integrator="{MJCF_INTEGRATORS[config.integrator]}"
+<option timestep="{CONTROL_DT / config.substeps:g}" integrator="{MJCF_INTEGRATORS[config.integrator]}"
         iterations="{config.iterations}" ls_iterations="{config.ls_iterations}"
         cone="{config.cone}">{flags}</option>
 {custom}<default>

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from envs_mjx.ant_maze import N_FRAMES
+from envs_mjx.mjcf import substeps_of
 
 DRAG_N = 12.0
 
@@ -46,12 +46,12 @@ def waypoint_targets(path) -> np.ndarray:
 
 
 def drag_c(m: mujoco.MjModel, d: mujoco.MjData, path) -> np.ndarray:
-    """Drag the ant along ``path`` in C MuJoCo (``d`` in place, N_FRAMES physics steps per
+    """Drag the ant along ``path`` in C MuJoCo (``d`` in place, the model's physics steps per
     control step, as the envs); returns the (T, nq) qpos after every control step."""
     torso, qpos = m.body("torso").id, []
     for target, steps in path:
         for _ in range(steps):
             d.xfrc_applied[torso, :2] = drag_force(d.qpos[:2], d.qvel[:2], target)
-            mujoco.mj_step(m, d, nstep=N_FRAMES)
+            mujoco.mj_step(m, d, nstep=substeps_of(m))
             qpos.append(d.qpos.copy())
     return np.asarray(qpos)

@@ -29,7 +29,7 @@ if __package__ in (None, ""):  # run as a file: import envs_mjx from this checko
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from envs_mjx.layouts import get_layout
-from envs_mjx.mjcf import PhysicsConfig, build_model
+from envs_mjx.mjcf import PhysicsConfig, build_model, substeps_of
 
 VARIANTS: dict[str, dict] = {
     "rk4 (SPEC)": dict(integrator="rk4", iterations=100, ls_iterations=50),
@@ -53,6 +53,11 @@ VARIANTS: dict[str, dict] = {
     "rk4, solimp .995": dict(integrator="rk4", iterations=100, ls_iterations=50,
                              solimp=".995 .995 .01"),
     "rk4, solimp .8": dict(integrator="rk4", iterations=100, ls_iterations=50, solimp=".8 .8 .01"),
+    # Euler at a smaller step: 10 or 20 of 0.01 / 0.005 s per control step.
+    "euler, iterations 10 ls 10, 10 substeps": dict(integrator="euler", iterations=10,
+                                                   ls_iterations=10, substeps=10),
+    "euler, iterations 10 ls 10, 20 substeps": dict(integrator="euler", iterations=10,
+                                                   ls_iterations=10, substeps=20),
 }
 
 
@@ -85,8 +90,7 @@ def rollout(
     for ctrl in torques:
         data.ctrl[:] = ctrl
         data.xfrc_applied[torso, :2] = push
-        for _ in range(5):
-            mujoco.mj_step(model, data)
+        mujoco.mj_step(model, data, nstep=substeps_of(model))
         xyz.append(data.qpos[:3].copy())
         upright.append(data.xmat[torso][8] > 0)
         walls = [c.dist for c in data.contact[: data.ncon] if model.geom(c.geom2).name.startswith("wall")

@@ -237,6 +237,19 @@ def test_solimp_default_is_the_specs_and_can_be_swapped():
         envs_mjx.make("antfall", solimp=".8 .8")
 
 
+def test_substeps_keep_the_control_step_at_a_tenth_of_a_second():
+    """``substeps=`` splits the 0.1 s control step finer (SPEC: 5 of 0.02); the env steps
+    that many times and the C-MuJoCo scripts read it off the model; 0 is refused."""
+    from envs_mjx.mjcf import substeps_of
+
+    env = envs_mjx.make("antfall", substeps=10)
+    assert env.mj_model.opt.timestep == pytest.approx(0.01)
+    assert env.n_frames == 10 and env.dt == pytest.approx(0.1)
+    assert substeps_of(env.mj_model) == 10 and substeps_of(envs_mjx.make("antfall").mj_model) == 5
+    with pytest.raises(ValueError, match="substeps"):
+        envs_mjx.make("antfall", substeps=0)
+
+
 # Starts pulled into a wall (AntMaze) or a block (AntPush, AntFall): (start xy, target xy).
 PRESSED = {"antmaze": ((18.5, 0.0), (24.0, 0.0)), "antpush": ((-4.6, 8.0), (4.0, 8.0)),
            "antfall": ((8.0, 2.5), (8.0, 11.0))}
