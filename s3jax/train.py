@@ -425,6 +425,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             "train/success_any": jnp.any(success, axis=0).mean(),
             "train/success_final": success[-1].mean(),
             "train/final_distance": dist[-1].mean(),
+            # ants on their back at the episode's end (the Ant tasks report ``upright``)
+            **({"train/flipped_final": (env_state.metrics["upright"] < 0).mean()}
+               if "upright" in env_state.metrics else {}),
             "adjacency/loss": adj_loss,
             "adjacency/retrained": retrain.astype(jnp.float32),
             "adjacency/visited_cells": visited.sum().astype(jnp.float32),

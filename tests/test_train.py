@@ -133,6 +133,7 @@ def test_three_algorithms_differ_only_by_coefficients(population):
     assert not np.allclose(w[1], w[2])  # HRAC vs S3: rewards differ, so critics do
     assert np.all(np.asarray(history[-1]["health/params_finite"]) == 1)
     assert np.all(np.asarray(history[-1]["learning"]) == 1)
+    assert "train/flipped_final" not in history[-1]  # a point mass has no back to land on
 
 
 def test_evaluation_protocols(population):

@@ -39,6 +39,10 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     shaping = np.asarray(metrics["s3/shaping"])
     assert shaping[0] == 0 and shaping[1] == 0 and shaping[2] != 0
     assert np.all(metrics["adjacency/visited_cells"] > 1)  # the ants moved across cells
+    # training reports the share of the 2 envs' ants on their back at the episode's end
+    flipped = np.asarray(metrics["train/flipped_final"]) * TINY_ANT["num_envs"]
+    np.testing.assert_allclose(flipped, np.round(flipped), atol=1e-5)
+    assert np.all((flipped >= 0) & (flipped <= TINY_ANT["num_envs"]))
     # evaluation reports how many ants end on their back, from the per-step record
     keys = jnp.stack([jax.random.PRNGKey(7)] * 3)
     ev, traj = trainer.evaluate_population(state, keys, hypers)
