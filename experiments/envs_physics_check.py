@@ -1,8 +1,8 @@
 """Measure what each MJX-forced physics choice changes in the ant's motion (C MuJoCo).
 
 For each variant of `PhysicsConfig` the same batch of rollouts is run with C MuJoCo:
-the same noisy starts and the same random torque sequences (uniform in [-30, 30],
-held for a control step of 5 physics steps). Optionally a constant horizontal push on
+the same noisy starts and the same random torque sequences (uniform in [-30, 30], or
+with ``--torques bangbang`` each at -30 or +30, held for a control step). Optionally a constant horizontal push on
 the torso drives the ants into walls (to exercise wall contacts). Reported against the
 reference variant:
 
@@ -73,6 +73,17 @@ def starts(layout_name: str, batch: int, rng: np.random.Generator, spread: bool)
     return np.concatenate([xy, np.full((batch, 1), base[2])], axis=1)
 
 
+def random_torques(rng: np.random.Generator, batch: int, steps: int, kind: str) -> np.ndarray:
+    """(batch, steps, 8) torques held for a control step: uniform in [-30, 30], or
+    "bangbang", each motor at -30 or +30 (a saturated tanh actor's actions)."""
+    torques = rng.uniform(-30, 30, (batch, steps, 8))
+    if kind == "bangbang":
+        return 30.0 * np.sign(torques)
+    if kind != "uniform":
+        raise ValueError(f"torques must be 'uniform' or 'bangbang', got {kind!r}")
+    return torques
+
+
 def rollout(
     model: mujoco.MjModel,
     start: np.ndarray,
@@ -109,7 +120,7 @@ def run_variant(name, layout_name, overrides, starts_, noise, torques, pushes, p
     return {k: np.stack([o[k] for o in outs]) for k in outs[0]}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="antmaze")
     p.add_argument("--steps", type=int, default=500)
@@ -118,11 +129,14 @@ def main() -> None:
     p.add_argument("--spread", action="store_true", help="start anywhere in free space")
     p.add_argument("--variants", default=";".join(VARIANTS), help="';'-separated")
     p.add_argument("--seed", type=int, default=0)
-    a = p.parse_args()
+    p.add_argument("--torques", choices=("uniform", "bangbang"), default="uniform",
+                   help="random torques uniform in [-30, 30], or each at -30 or +30 (the "
+                        "saturated actions a tanh actor often settles on)")
+    a = p.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     starts_ = starts(a.env, a.batch, rng, a.spread)
     noise = rng.uniform(-0.1, 0.1, (a.batch, 15))
-    torques = rng.uniform(-30, 30, (a.batch, a.steps, 8))
+    torques = random_torques(rng, a.batch, a.steps, a.torques)
     angle = rng.uniform(0, 2 * np.pi, a.batch)
     pushes = a.push * np.stack([np.cos(angle), np.sin(angle)], axis=1)
     names = a.variants.split(";")
@@ -132,7 +146,8 @@ def main() -> None:
         results[name] = run_variant(name, a.env, VARIANTS[name], starts_, noise, torques, pushes, perturb)
     ref = results[names[0]]
     marks = sorted({min(100, a.steps), a.steps})
-    print(f"{a.env}, batch {a.batch}, {a.steps} control steps, push {a.push} N, spread {a.spread}")
+    print(f"{a.env}, batch {a.batch}, {a.steps} control steps, push {a.push} N, spread {a.spread}, "
+          f"torques {a.torques}")
     cols = [f"xy RMS diff @{m}" for m in marks] + [
         "z RMS diff (all t)", "mean z", "mean |dxy| end", "upside-down frac", "max wall pen."]
     print("| variant | " + " | ".join(cols) + " |")

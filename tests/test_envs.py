@@ -553,3 +553,26 @@ def test_antfall_ant_falls_into_chasm():
     mujoco.mj_resetData(m, d)  # same drop time on a platform: stays up
     mujoco.mj_step(m, d, nstep=5 * 30)
     assert d.qpos[2] > 4.2
+
+
+def test_envs_physics_check_runs_its_variants_under_bangbang_torques(capsys):
+    """``experiments/envs_physics_check.py``, the flip study's tool: saturated torques are
+    exactly +-30, and a tiny run prints one row per variant, the reference's at zero."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "envs_physics_check.py"
+    spec = importlib.util.spec_from_file_location("envs_physics_check", path)
+    check = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(check)
+    rng = np.random.default_rng(0)
+    assert set(np.unique(check.random_torques(rng, 4, 5, "bangbang"))) == {-30.0, 30.0}
+    uniform = check.random_torques(rng, 4, 5, "uniform")
+    assert uniform.shape == (4, 5, 8) and np.all(np.abs(uniform) <= 30) and len(np.unique(uniform)) > 2
+    with pytest.raises(ValueError, match="torques"):
+        check.random_torques(rng, 1, 1, "gaussian")
+    check.main(["--env", "antmaze", "--steps", "3", "--batch", "2", "--torques", "bangbang",
+                "--variants", "rk4 (SPEC);euler, iterations 10 ls 10, 10 substeps"])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")][1:]
+    assert [r.split("|")[1].strip() for r in rows] == ["rk4 (SPEC)", "euler, iterations 10 ls 10, 10 substeps"]
+    assert rows[0].split("|")[2].strip() == "0.000"
