@@ -16,7 +16,6 @@ from mujoco import mjx
 from envs_mjx.layouts import Layout
 from envs_mjx.mjcf import PhysicsConfig, build_model, build_xml
 
-N_FRAMES = PhysicsConfig().substeps  # physics steps per control step by default (SPEC 1)
 EPISODE_LENGTH = 500
 ACTION_LIMIT = 30.0
 SUCCESS_DISTANCE = 5.0

@@ -4,7 +4,8 @@ Isolates the change of 2026-12-15 (``td3_update`` with a Python-bool ``update_ac
 the same scan of worker gradient steps, every member at once, on one fixed batch, once
 with ``update_actor=(i % 1) == 0`` (traced: XLA keeps a conditional in every step) and
 once with ``update_actor=True`` (static: no conditional). Both run in one process, so
-the two rows come from the same card.
+the two rows come from the same card. On an H100 (2026-12-15) they took the same time,
+827 and 830 us a step (``docs/benchmarks.md``).
 
     python experiments/bench_actor_turn.py --env antfall --members 15 --batch 640 --steps 256
 """

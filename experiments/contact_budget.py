@@ -40,14 +40,14 @@ if __package__ in (None, ""):  # run as a file: import this checkout's packages
 
 import envs_mjx
 from envs_mjx import scripted
-from envs_mjx.ant_maze import N_FRAMES, contacts_within_margin
+from envs_mjx.ant_maze import contacts_within_margin
 from experiments.envs_physics_check import starts
 
 
 def rollouts(env, qpos: np.ndarray, torques: np.ndarray, pushes: np.ndarray,
              targets: np.ndarray | None) -> dict[str, np.ndarray]:
     """Batched rollouts: torques (B, T, 8); a constant push (B, 2) or, with targets (T, 2),
-    the scripted PD drag. Returns torso qpos (B, T, nq) and contacts within margin (B, T, N_FRAMES)."""
+    the scripted PD drag. Returns torso qpos (B, T, nq) and contacts within margin (B, T, env.n_frames)."""
     m, mx = env.mj_model, env.mjx_model
     torso = m.body("torso").id
     T = torques.shape[1]
@@ -65,7 +65,7 @@ def rollouts(env, qpos: np.ndarray, torques: np.ndarray, pushes: np.ndarray,
                 d = mjx.step(mx, d)
                 return d, contacts_within_margin(d)
 
-            d, n = jax.lax.scan(sub, d, None, length=N_FRAMES)
+            d, n = jax.lax.scan(sub, d, None, length=env.n_frames)
             return d, (d.qpos, n)
 
         return jax.lax.scan(control, d, (u, tgt))[1]
