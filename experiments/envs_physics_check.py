@@ -39,6 +39,8 @@ VARIANTS: dict[str, dict] = {
     "implicitfast": dict(integrator="implicitfast", iterations=100, ls_iterations=50),
     "euler, iterations 4 ls 8": dict(integrator="euler", iterations=4, ls_iterations=8),
     "rk4, iterations 4 ls 8": dict(integrator="rk4", iterations=4, ls_iterations=8),
+    "rk4, iterations 10 ls 10": dict(integrator="rk4", iterations=10, ls_iterations=10),
+    "rk4, iterations 2 ls 4": dict(integrator="rk4", iterations=2, ls_iterations=4),
     "euler, iterations 1 ls 4": dict(integrator="euler", iterations=1, ls_iterations=4),
     "euler, iterations 10 ls 10": dict(integrator="euler", iterations=10, ls_iterations=10),
     "euler, iterations 20 ls 10": dict(integrator="euler", iterations=20, ls_iterations=10),
