@@ -1,6 +1,10 @@
-"""Measure what each MJX-forced physics choice changes in the ant's motion (C MuJoCo).
+"""Measure what each MJX-forced physics choice changes in the ant's motion.
 
-For each variant of `PhysicsConfig` the same batch of rollouts is run with C MuJoCo:
+For each variant of `PhysicsConfig` the same batch of rollouts is run with C MuJoCo
+(default, on the variant's own model) or, with ``--backend mjx``, with MJX on the env's
+model (`envs_mjx.make(env, **variant)`: the task's contact cap and solver defaults under
+the variant's settings; MJX's line search runs every one of its iterations under vmap,
+unlike C's, so its truncation is measured here):
 the same noisy starts and the same random torque sequences (uniform in [-30, 30], or
 with ``--torques bangbang`` each at -30 or +30, held for a control step). Optionally a constant horizontal push on
 the torso drives the ants into walls (to exercise wall contacts). Reported against the
@@ -13,6 +17,7 @@ reference variant:
   displacement at the end, fraction of time upside-down, max wall penetration.
 
 Usage: python experiments/envs_physics_check.py --env antmaze --steps 500 --batch 16
+       python experiments/envs_physics_check.py --env antfall --backend mjx --steps 300 --batch 32
 """
 
 from __future__ import annotations
@@ -43,6 +48,10 @@ VARIANTS: dict[str, dict] = {
     "rk4, iterations 2 ls 4": dict(integrator="rk4", iterations=2, ls_iterations=4),
     "euler, iterations 1 ls 4": dict(integrator="euler", iterations=1, ls_iterations=4),
     "euler, iterations 10 ls 10": dict(integrator="euler", iterations=10, ls_iterations=10),
+    "euler, iterations 10 ls 10, perturbed 1e-6 (chaos floor)": dict(integrator="euler", iterations=10,
+                                                                     ls_iterations=10),
+    "euler, iterations 10 ls 6": dict(integrator="euler", iterations=10, ls_iterations=6),
+    "euler, iterations 10 ls 4": dict(integrator="euler", iterations=10, ls_iterations=4),
     "euler, iterations 20 ls 10": dict(integrator="euler", iterations=20, ls_iterations=10),
     "euler, iter 4 ls 8, frictionless walls": dict(integrator="euler", iterations=4,
                                                    ls_iterations=8, frictionless_walls=True),
@@ -122,6 +131,40 @@ def run_variant(name, layout_name, overrides, starts_, noise, torques, pushes, p
     return {k: np.stack([o[k] for o in outs]) for k in outs[0]}
 
 
+def run_variant_mjx(layout_name, overrides, starts_, noise, torques, pushes, perturb) -> dict:
+    """The same rollouts as :func:`run_variant`, stepped by MJX (jit of vmap of a scan)."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    import envs_mjx
+
+    env = envs_mjx.make(layout_name, **overrides)
+    m, mx, n = env.mj_model, env.mjx_model, env.n_frames
+    torso = m.body("torso").id
+    wall = jnp.array([m.geom(i).name.startswith("wall") for i in range(m.ngeom)])
+
+    def one(start, nz, seq, push):
+        qpos = jnp.asarray(m.qpos0).at[:15].add(nz).at[:3].set(start + nz[:3])
+        qpos = qpos.at[3:7].set(qpos[3:7] / jnp.linalg.norm(qpos[3:7]))
+        xfrc = jnp.zeros((m.nbody, 6)).at[torso, :2].set(push)
+        d = mjx.make_data(mx).replace(qpos=qpos, xfrc_applied=xfrc)
+
+        def control_step(d, ctrl):
+            d = jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d.replace(ctrl=ctrl))
+            c = d._impl.contact
+            on_wall = wall[c.geom[:, 0]] | wall[c.geom[:, 1]]
+            pen = jnp.max(jnp.where(on_wall, -c.dist, 0.0), initial=0.0)
+            return d, (d.qpos[:3], d.xmat[torso, 2, 2] > 0, pen)
+
+        _, (xyz, upright, pen) = jax.lax.scan(control_step, d, seq)
+        return xyz, upright, pen.max()
+
+    f = jax.jit(jax.vmap(one))
+    xyz, upright, pen = f(*(jnp.asarray(x, jnp.float32) for x in (starts_ + perturb, noise, torques, pushes)))
+    return {"xyz": np.asarray(xyz), "upright": np.asarray(upright), "pen": np.asarray(pen)}
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="antmaze")
@@ -134,6 +177,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--torques", choices=("uniform", "bangbang"), default="uniform",
                    help="random torques uniform in [-30, 30], or each at -30 or +30 (the "
                         "saturated actions a tanh actor often settles on)")
+    p.add_argument("--backend", choices=("c", "mjx"), default="c",
+                   help="step the rollouts with C MuJoCo or with MJX (the env's model)")
     a = p.parse_args(argv)
     rng = np.random.default_rng(a.seed)
     starts_ = starts(a.env, a.batch, rng, a.spread)
@@ -145,11 +190,14 @@ def main(argv: list[str] | None = None) -> None:
     results = {}
     for name in names:
         perturb = 1e-6 if "perturbed" in name else 0.0
-        results[name] = run_variant(name, a.env, VARIANTS[name], starts_, noise, torques, pushes, perturb)
+        if a.backend == "mjx":
+            results[name] = run_variant_mjx(a.env, VARIANTS[name], starts_, noise, torques, pushes, perturb)
+        else:
+            results[name] = run_variant(name, a.env, VARIANTS[name], starts_, noise, torques, pushes, perturb)
     ref = results[names[0]]
     marks = sorted({min(100, a.steps), a.steps})
     print(f"{a.env}, batch {a.batch}, {a.steps} control steps, push {a.push} N, spread {a.spread}, "
-          f"torques {a.torques}")
+          f"torques {a.torques}, backend {a.backend}")
     cols = [f"xy RMS diff @{m}" for m in marks] + [
         "z RMS diff (all t)", "mean z", "mean |dxy| end", "upside-down frac", "max wall pen."]
     print("| variant | " + " | ".join(cols) + " |")

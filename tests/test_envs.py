@@ -576,3 +576,30 @@ def test_envs_physics_check_runs_its_variants_under_bangbang_torques(capsys):
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")][1:]
     assert [r.split("|")[1].strip() for r in rows] == ["rk4 (SPEC)", "euler, iterations 10 ls 10, 10 substeps"]
     assert rows[0].split("|")[2].strip() == "0.000"
+
+
+@pytest.mark.slow
+def test_envs_physics_check_mjx_backend_steps_the_same_rollouts_as_c_mujoco():
+    """``envs_physics_check.py --backend mjx`` (the line-search study's tool) runs the same
+    starts, noise, torques and push through MJX: over 3 control steps, through the reset
+    drop onto the floor, its torso path is C MuJoCo's to contact accuracy (the MJX/C
+    tests above), and its flip and wall-penetration columns are of the same kind."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / "envs_physics_check.py"
+    spec = importlib.util.spec_from_file_location("envs_physics_check", path)
+    check = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(check)
+    rng = np.random.default_rng(0)
+    starts = check.starts("antmaze", 2, rng, spread=False)
+    noise = rng.uniform(-0.1, 0.1, (2, 15))
+    torques = check.random_torques(rng, 2, 3, "uniform")
+    pushes = np.array([[2.0, 0.0], [0.0, -2.0]])
+    variant = check.VARIANTS["euler, iterations 10 ls 10"]
+    c = check.run_variant("c", "antmaze", variant, starts, noise, torques, pushes, 0.0)
+    m = check.run_variant_mjx("antmaze", variant, starts, noise, torques, pushes, 0.0)
+    assert m["xyz"].shape == c["xyz"].shape == (2, 3, 3)
+    np.testing.assert_allclose(m["xyz"], c["xyz"], atol=MJX_C_TOL_CONTACT)
+    assert m["upright"].all() and c["upright"].all()
+    assert m["pen"].shape == c["pen"].shape == (2,) and np.all(m["pen"] >= 0)
