@@ -131,3 +131,40 @@ def test_gpu_rows_resume_flags(tmp_path):
     assert "--resume" in commands["auto"]["task-t"]
     assert "--resume" not in commands["auto"]["other-t"]
     assert commands["auto"]["task-t"][:4] == ["experiments/sweep.py", "--env", "task", "--sweep"]
+
+
+def test_gpu_physics_probe_runs_each_variant_with_its_settings(tmp_path):
+    """``experiments/gpu_physics_probe.sh``, the next device call's measurement: every
+    physics variant reaches bench_envs.py with its overrides (and the command-buffer
+    variant with its XLA flag, after any flags already set), every worker variant reaches
+    bench_actor_turn.py with its members, batch and matmul precision. A fake python
+    echoes each command as the table row the script keeps."""
+    fake = tmp_path / "fakepy"
+    fake.write_text('#!/usr/bin/env bash\n'
+                    'echo "| antfall | XLA_FLAGS=$XLA_FLAGS | P=${JAX_DEFAULT_MATMUL_PRECISION:-} | $* |"\n'
+                    'echo "| static True (no cond) | $* | P=${JAX_DEFAULT_MATMUL_PRECISION:-} | XLA_FLAGS=$XLA_FLAGS |"\n')
+    fake.chmod(0o755)
+    env = {**os.environ, "OUT": str(tmp_path), "WHEELS": "none", "PY": str(fake),
+           "BATCH": "8", "ACTOR_STEPS": "4", "XLA_FLAGS": "--mine"}
+    proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_physics_probe.sh")],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    blocks = {}
+    for chunk in proc.stdout.split("== ")[1:]:
+        label, *rows = chunk.strip().splitlines()
+        blocks[label] = " ".join(r for r in rows if r.startswith("| "))
+    physics = {k: v for k, v in blocks.items() if k.startswith("physics")}
+    assert len(physics) == 6 and all("--batch-sizes 8" in v for v in physics.values())
+    assert "--override" not in physics["physics, euler 10/10 (default)"]
+    assert "--override ls_iterations=4" in physics["physics, euler 10/4"]
+    assert "--override integrator=rk4 --override ls_iterations=4" in physics["physics, rk4 10/4"]
+    assert "iterations=4 --override ls_iterations=8" in physics["physics, rk4 4/8"]
+    loops = physics["physics, euler 10/10, device-side while loops"]
+    assert "XLA_FLAGS=--mine --xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL" in loops
+    assert all("XLA_FLAGS=--mine" in v for v in physics.values())
+    worker = {k: v for k, v in blocks.items() if k.startswith("worker")}
+    assert len(worker) == 5 and all("--steps 4" in v for v in worker.values())
+    assert "--members 1 --batch 640" in worker["worker steps, 1 member x 640"]
+    assert "--members 15 --batch 128" in worker["worker steps, 15 members x 128"]
+    assert "P=bfloat16" in worker["worker steps, 15 x 640, bfloat16 matmuls"]
+    assert "command_buffer" in worker["worker steps, 15 x 640, device-side while loops"]

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# One device call that answers what the next block-task rows need to know: what a
+# physics step costs under each solver setting, and what bounds a worker gradient step.
+#
+#   bash experiments/gpu_physics_probe.sh            # on the device (carry [".whl"])
+#   BATCH=8 ACTOR_STEPS=4 bash experiments/gpu_physics_probe.sh   # a CPU smoke run
+#
+# Physics: AntFall at BATCH envs (default 3,840, the reduced setting's 15 x 256), 20
+# control steps per timed call, for Euler and RK4 at Newton 10 with line search 10 and 4
+# (MJX pays every line-search iteration under vmap: envs_mjx/README.md), RK4 at 4/8, and
+# Euler 10/10 with XLA's device-side while loops (CUDA-graph conditional nodes).
+# Updates: bench_actor_turn.py's scan of worker TD3 steps at 15 members x batch 640
+# (the reduced setting), batch 128, one member, bfloat16 matmuls, command buffers: if
+# the time per step hardly moves with members or batch, the step is bound by latency.
+# Each row prints as soon as it is measured; a failed variant prints its error line.
+set -u
+out=${OUT:-/tmp}
+batch=${BATCH:-3840}
+actor_steps=${ACTOR_STEPS:-256}
+py=${PY:-python3}
+wheels=${WHEELS:-.whl}
+if ls "$wheels"/*.whl >/dev/null 2>&1; then
+  $py -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+    --target /tmp/site "$wheels"/*.whl || exit 1
+  export PYTHONPATH=/tmp/site:$PWD
+fi
+export PYTHONUNBUFFERED=1
+command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name --format=csv,noheader
+date -u
+cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
+physics() {  # label, then bench_envs.py arguments (an XLA_FLAGS=... word first is set)
+  local label=$1 flags=""; shift
+  [[ ${1:-} == XLA_FLAGS=* ]] && { flags=${1#XLA_FLAGS=}; shift; }
+  echo "== physics, $label"
+  XLA_FLAGS="${XLA_FLAGS:-} $flags" timeout 150 $py experiments/bench_envs.py --envs antfall --steps 20 \
+    --repeats 2 --no-yardstick --batch-sizes "$batch" --out "$out/physics.md" "$@" 2>&1 \
+    | grep -E "^\| antfall|Error" | tail -2
+}
+physics "euler 10/10 (default)"
+physics "euler 10/4" --override ls_iterations=4
+physics "euler 10/10, device-side while loops" "XLA_FLAGS=$cmdbuf"
+physics "rk4 10/10 (the flip test's)" --override integrator=rk4
+physics "rk4 10/4" --override integrator=rk4 --override ls_iterations=4
+physics "rk4 4/8" --override integrator=rk4 --override iterations=4 --override ls_iterations=8
+echo "(columns: env | batch | control steps/s | physics steps/s | s per call | compile s | vs ant)"
+worker() {  # label, members, batch, then env assignments
+  local label=$1 members=$2 b=$3; shift 3
+  echo "== worker steps, $label"
+  env "$@" timeout 120 $py experiments/bench_actor_turn.py --env antfall --members "$members" \
+    --batch "$b" --steps "$actor_steps" 2>&1 | grep -E "^\| static|Error" | tail -2
+}
+worker "15 members x 640" 15 640
+worker "15 members x 128" 15 128
+worker "1 member x 640" 1 640
+worker "15 x 640, bfloat16 matmuls" 15 640 JAX_DEFAULT_MATMUL_PRECISION=bfloat16
+worker "15 x 640, device-side while loops" 15 640 "XLA_FLAGS=${XLA_FLAGS:-} $cmdbuf"
+echo "(columns: update_actor | compile + first call s | s per call | us per gradient step)"
+date -u
