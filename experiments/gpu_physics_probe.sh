@@ -12,7 +12,8 @@
 # Updates: bench_actor_turn.py's scan of worker TD3 steps at 15 members x batch 640
 # (the reduced setting), batch 128, one member, bfloat16 matmuls, command buffers: if
 # the time per step hardly moves with members or batch, the step is bound by latency.
-# Each row prints as soon as it is measured; a failed variant prints its error line.
+# Each row prints as soon as it is measured, the most needed first (the line search, RK4),
+# so a call cut short still reports them; a failed variant prints its error line.
 set -u
 out=${OUT:-/tmp}
 batch=${BATCH:-3840}
@@ -38,9 +39,9 @@ physics() {  # label, then bench_envs.py arguments (an XLA_FLAGS=... word first 
 }
 physics "euler 10/10 (default)"
 physics "euler 10/4" --override ls_iterations=4
-physics "euler 10/10, device-side while loops" "XLA_FLAGS=$cmdbuf"
 physics "rk4 10/10 (the flip test's)" --override integrator=rk4
 physics "rk4 10/4" --override integrator=rk4 --override ls_iterations=4
+physics "euler 10/10, device-side while loops" "XLA_FLAGS=$cmdbuf"
 physics "rk4 4/8" --override integrator=rk4 --override iterations=4 --override ls_iterations=8
 echo "(columns: env | batch | control steps/s | physics steps/s | s per call | compile s | vs ant)"
 worker() {  # label, members, batch, then env assignments
