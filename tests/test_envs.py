@@ -441,6 +441,21 @@ def test_antfall_block_overshoots_its_soft_limit():
         assert row["peak_slide"] > 8.04, row
 
 
+def test_ant_on_its_back_rests_lower_than_upright():
+    """`experiments/rest_heights.py`, behind docs/results.md's reading of AntFall's z
+    subgoals: at rest on AntFall's platform an ant on its back sits about 0.3 lower than
+    an upright one, and it stays on its back without torques."""
+    from experiments.rest_heights import POSES, rest_height
+
+    env = envs_mjx.make("antfall")
+    (z_up, up_up), (z_back, up_back) = (
+        rest_height(env.mj_model, q, 150) for q in (POSES["upright"], POSES["on its back"])
+    )
+    assert up_up > 0.99 and up_back < -0.9
+    assert 0.25 < z_up - z_back < 0.4, (z_up, z_back)
+    assert z_back - env.layout.height_offset == pytest.approx(0.27, abs=0.02)
+
+
 def test_antfall_fallen_block_carries_the_ant():
     """The regression behind the solvability check: held by its slide limit alone, the
     1 g block sank 0.7 under the ant and left it in a pit; the floor now holds it flush."""
