@@ -5,8 +5,9 @@ distance to it, so how much lower a flipped ant sits says how much of a subgoal'
 flip can meet (docs/results.md, "AntFall to 3,072k steps").
 
 AntMaze's upright ant settles lower (0.38 against 0.58) at zero torque: its ankles sink
-to their 30-degree limits, which the block mazes' stiffer contacts (solimp .995) do
-not let them reach (ankles at 57 degrees there).
+to their 30-degree limits, where the block mazes' stiffer contacts (solimp .995) hold
+them at 57 degrees. The contacts decide it: AntMaze at .995 settles at 0.58, AntPush at
+the SPEC's .8 at 0.38 (2026-12-16).
 
     python experiments/rest_heights.py [--steps 150]
 """
