@@ -7,7 +7,7 @@ flip can meet (docs/results.md, "AntFall to 3,072k steps").
 AntMaze's upright ant settles lower (0.38 against 0.58) at zero torque: its ankles sink
 to their 30-degree limits, where the block mazes' stiffer contacts (solimp .995) hold
 them at 57 degrees. The contacts decide it: AntMaze at .995 settles at 0.58, AntPush at
-the SPEC's .8 at 0.38 (2026-12-16).
+AntMaze's .8 at 0.38 (2026-12-16; SPEC 2: .995 with a block, .8 without).
 
     python experiments/rest_heights.py [--steps 150]
 """
