@@ -573,13 +573,8 @@ def test_antfall_ant_falls_into_chasm():
 def test_envs_physics_check_runs_its_variants_under_bangbang_torques(capsys):
     """``experiments/envs_physics_check.py``, the flip study's tool: saturated torques are
     exactly +-30, and a tiny run prints one row per variant, the reference's at zero."""
-    import importlib.util
-    from pathlib import Path
+    from experiments import envs_physics_check as check
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / "envs_physics_check.py"
-    spec = importlib.util.spec_from_file_location("envs_physics_check", path)
-    check = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(check)
     rng = np.random.default_rng(0)
     assert set(np.unique(check.random_torques(rng, 4, 5, "bangbang"))) == {-30.0, 30.0}
     uniform = check.random_torques(rng, 4, 5, "uniform")
@@ -599,13 +594,8 @@ def test_envs_physics_check_mjx_backend_steps_the_same_rollouts_as_c_mujoco():
     starts, noise, torques and push through MJX: over 3 control steps, through the reset
     drop onto the floor, its torso path is C MuJoCo's to contact accuracy (the MJX/C
     tests above), and its flip and wall-penetration columns are of the same kind."""
-    import importlib.util
-    from pathlib import Path
+    from experiments import envs_physics_check as check
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / "envs_physics_check.py"
-    spec = importlib.util.spec_from_file_location("envs_physics_check", path)
-    check = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(check)
     rng = np.random.default_rng(0)
     starts = check.starts("antmaze", 2, rng, spread=False)
     noise = rng.uniform(-0.1, 0.1, (2, 15))
