@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import importlib.util
 import json
 import os
 import shutil
@@ -20,6 +19,7 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
+import _subprocess_run as helper  # tests/ is on sys.path (pytest's default import mode)
 import jax
 import numpy as np
 import pytest
@@ -30,10 +30,7 @@ from s3jax.config import stack_hypers
 from s3jax.run import NonFiniteError, run_population
 from s3jax.sharding import shard_population
 
-HELPER = Path(__file__).with_name("_subprocess_run.py")
-_spec = importlib.util.spec_from_file_location("_subprocess_run", HELPER)
-helper = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(helper)
+HELPER = Path(helper.__file__)
 CONFIG, HYPERS, SEEDS, LABELS = helper.CONFIG, helper.HYPERS, helper.SEEDS, helper.LABELS
 STEPS = helper.STEPS_PER_EPOCH
 EPOCHS = CONFIG.total_env_steps // STEPS  # 3

@@ -88,21 +88,10 @@ def test_the_epochs_learning_steps_are_exposed_and_each_moves_its_own_level(popu
     assert np.isfinite(float(nll))
 
 
-def _bench_train():
-    """``experiments/bench_train.py`` as a module (it is a script, not a package)."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "experiments" / "bench_train.py"
-    spec = importlib.util.spec_from_file_location("bench_train", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
-    return bench
-
-
 def test_bench_parts_time_every_piece_of_the_epoch(population):
     """``experiments/bench_train.py --parts`` on the CPU: every part compiles and runs."""
-    bench = _bench_train()
+    from experiments import bench_train as bench
+
     trainer, hypers, state, _, _ = population
     parts = bench.parts_s(trainer, state, hypers)
     assert set(parts) == {"worker", "worker sampling", "manager", "mdn", "evaluation"}
@@ -113,7 +102,8 @@ def test_bench_parts_table_never_prints_a_negative_rest():
     """Parts timed apart can sum past the fused epoch (the H100 AntFall profile of
     2026-12-15: 38.3 s of parts in a 32.7 s epoch); the table then says the rest is not
     measurable instead of printing -5.59 s, and prints the rest where it is positive."""
-    bench = _bench_train()
+    from experiments import bench_train as bench
+
     row = {"env": "antfall", "P": 15, "N": 256, "utd": 0.1, "epoch_s": 32.72,
            "env_only_s": 19.65, "parts": {"worker": 10.23, "worker sampling": 0.21,
                                           "manager": 7.58, "mdn": 0.85, "evaluation": 6.41}}
