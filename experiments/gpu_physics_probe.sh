@@ -29,13 +29,21 @@ export PYTHONUNBUFFERED=1
 command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name --format=csv,noheader
 date -u
 cmdbuf=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL
+# XLA reads an XLA_FLAGS that does not start with "--" as a file name and aborts, so
+# flags are joined without a leading space (XLA_FLAGS=" " killed five rows, 2026-12-17).
+xla_flags() { local f; f="${XLA_FLAGS:-} $*"; f="${f#"${f%%[![:space:]]*}"}"; echo "$f"; }
+keep() {  # the table rows of a variant's output, or its last line when it printed none
+  local log rows; log=$(cat)
+  if rows=$(grep -E "^\| (antfall|static)|Error" <<<"$log"); then tail -2 <<<"$rows"
+  else echo "failed: $(tail -1 <<<"$log")"; fi
+}
 physics() {  # label, then bench_envs.py arguments (an XLA_FLAGS=... word first is set)
   local label=$1 flags=""; shift
   [[ ${1:-} == XLA_FLAGS=* ]] && { flags=${1#XLA_FLAGS=}; shift; }
   echo "== physics, $label"
-  XLA_FLAGS="${XLA_FLAGS:-} $flags" timeout 150 $py experiments/bench_envs.py --envs antfall --steps 20 \
-    --repeats 2 --no-yardstick --batch-sizes "$batch" --out "$out/physics.md" "$@" 2>&1 \
-    | grep -E "^\| antfall|Error" | tail -2
+  XLA_FLAGS=$(xla_flags "$flags") timeout 150 $py experiments/bench_envs.py --envs antfall \
+    --steps 20 --repeats 2 --no-yardstick --batch-sizes "$batch" --out "$out/physics.md" "$@" \
+    2>&1 | keep
 }
 physics "euler 10/10 (default)"
 physics "euler 10/4" --override ls_iterations=4
@@ -48,12 +56,12 @@ worker() {  # label, members, batch, then env assignments
   local label=$1 members=$2 b=$3; shift 3
   echo "== worker steps, $label"
   env "$@" timeout 120 $py experiments/bench_actor_turn.py --env antfall --members "$members" \
-    --batch "$b" --steps "$actor_steps" 2>&1 | grep -E "^\| static|Error" | tail -2
+    --batch "$b" --steps "$actor_steps" 2>&1 | keep
 }
 worker "15 members x 640" 15 640
 worker "15 members x 128" 15 128
 worker "1 member x 640" 1 640
 worker "15 x 640, bfloat16 matmuls" 15 640 JAX_DEFAULT_MATMUL_PRECISION=bfloat16
-worker "15 x 640, device-side while loops" 15 640 "XLA_FLAGS=${XLA_FLAGS:-} $cmdbuf"
+worker "15 x 640, device-side while loops" 15 640 "XLA_FLAGS=$(xla_flags "$cmdbuf")"
 echo "(columns: update_actor | compile + first call s | s per call | us per gradient step)"
 date -u

@@ -168,3 +168,34 @@ def test_gpu_physics_probe_runs_each_variant_with_its_settings(tmp_path):
     assert "--members 15 --batch 128" in worker["worker steps, 15 members x 128"]
     assert "P=bfloat16" in worker["worker steps, 15 x 640, bfloat16 matmuls"]
     assert "command_buffer" in worker["worker steps, 15 x 640, device-side while loops"]
+
+
+def test_gpu_physics_probe_hands_xla_a_flag_string_it_can_parse(tmp_path):
+    """With no XLA_FLAGS of the caller's, each variant gets either no flags or flags that
+    start with "--": XLA aborts on any other string, reading it as a file name (a
+    leading space cost five of the probe's six physics rows on 2026-12-17). A variant
+    that prints no table row reports its last line instead of nothing."""
+    fake = tmp_path / "fakepy"
+    fake.write_text('#!/usr/bin/env bash\n'
+                    'case "$XLA_FLAGS" in ""|--*) ;; *) echo "F parse_flags: could not open \\"$XLA_FLAGS\\""; exit 1;; esac\n'
+                    'case "$*" in *rk4*4*8*) echo "the last line"; exit 1;; esac\n'
+                    'echo "| antfall | XLA_FLAGS=$XLA_FLAGS |"; echo "| static True (no cond) | ok |"\n')
+    fake.chmod(0o755)
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env.update(OUT=str(tmp_path), WHEELS="none", PY=str(fake), BATCH="8", ACTOR_STEPS="4")
+    proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_physics_probe.sh")],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    blocks = {}
+    for chunk in proc.stdout.split("== ")[1:]:
+        label, *rows = chunk.strip().splitlines()
+        blocks[label] = [r for r in rows if not r.startswith("(columns")]
+    assert len(blocks) == 11
+    failed = {k for k, v in blocks.items() if v and v[0].startswith("failed")}
+    assert failed == {"physics, rk4 4/8"}, blocks
+    assert blocks["physics, rk4 4/8"] == ["failed: the last line"]
+    assert blocks["physics, euler 10/10 (default)"][0] == "| antfall | XLA_FLAGS= |"
+    assert blocks["physics, euler 10/10, device-side while loops"][0] == (
+        "| antfall | XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL |")
+    assert all(v for v in blocks.values())
+
