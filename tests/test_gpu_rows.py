@@ -16,6 +16,8 @@ import sys
 import tarfile
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 SWEEP = """
@@ -43,7 +45,11 @@ config:
 """
 
 
-def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
+@pytest.fixture(scope="module")
+def first_call(tmp_path_factory):
+    """One device call of two PointMaze runs (c = 5 and 10) side by side, 3 epochs each:
+    the folder it ran in, its environment, its output folder and its stdout."""
+    tmp_path = tmp_path_factory.mktemp("gpu_rows")
     sweep = tmp_path / "tiny.yaml"
     sweep.write_text(SWEEP)
     (tmp_path / "experiments").symlink_to(REPO / "experiments")  # runs/ lands in tmp_path
@@ -58,8 +64,13 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return tmp_path, env, out, proc.stdout
+
+
+def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
+    tmp_path, _, out, stdout = first_call
     returned = sorted(p.name for p in out.iterdir() if p.name != "smi.log")
-    assert returned == ["pointmaze-t-c10.tgz", "pointmaze-t.tgz"], proc.stdout[-3000:]
+    assert returned == ["pointmaze-t-c10.tgz", "pointmaze-t.tgz"], stdout[-3000:]
     assert len(list(out.iterdir())) <= 8
 
     for run, c in (("pointmaze-t", 5), ("pointmaze-t-c10", 10)):
@@ -80,9 +91,15 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(tmp_path):
     cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*"))
     assert len(cached) == 2  # one epoch program per c, in the persistent cache
 
-    # RESUME=auto, as a second call on a warm device: the run with a checkpoint continues
-    # to more steps; a directory without one (a call that died before saving) is moved
-    # aside and its run starts afresh
+
+@pytest.mark.slow
+def test_gpu_rows_resume_auto_continues_a_saved_run_and_restarts_an_unsaved_one(first_call):
+    """RESUME=auto, as a second call on a warm device: the run with a checkpoint continues
+    to more steps, its epoch program from the persistent cache; a directory without one
+    (a call that died before saving) is moved aside and its run starts afresh. (Slow: a
+    second training call; test_gpu_rows_resume_flags checks the flags it passes.)"""
+    tmp_path, env, out, _ = first_call
+    cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*"))
     for f in out.iterdir():
         f.unlink()
     shutil.rmtree(tmp_path / "runs" / "pointmaze-t" / "checkpoints")
