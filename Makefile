@@ -25,10 +25,10 @@ install: .venv/.installed  ## virtual environment with the pinned dependencies a
 	touch $@
 
 test: install  ## CPU test suite (what CI runs)
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 test-slow: install  ## the long tests too
-	$(PY) -m pytest -q -n 2 --dist loadfile -m "slow or not slow"
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "slow or not slow"
 
 lint:
 	$(PY) -m ruff check s3jax envs_mjx experiments tests

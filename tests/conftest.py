@@ -1,4 +1,5 @@
-"""Suite-wide: XLA's CPU backend compiles without its expensive LLVM optimisations.
+"""Suite-wide: XLA's CPU backend compiles without its expensive LLVM optimisations, and
+the heaviest test modules are scheduled first (MODULE_SECONDS, below).
 
 Most of this suite's time is XLA compiling small programs that then run for a second
 or two, so a cheaper compile buys more than faster code would. The flags change how
@@ -18,3 +19,21 @@ _FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes
 
 if _FLAGS not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{_FLAGS} {os.environ.get('XLA_FLAGS', '')}".strip()
+
+
+# Seconds each module took in the suite (2-core development CPU, 2026-12-17, `make test`
+# with `--durations=0`). `make test` runs modules whole on 2 workers (`--dist loadfile`)
+# in the order below, heaviest first, so no long module starts last while the other
+# worker idles (xdist's own order, by number of tests, put the one-test Ant training
+# module last); modules not listed follow in file order.
+MODULE_SECONDS = {
+    "test_envs.py": 210, "test_train.py": 150, "test_checkpoint.py": 174,
+    "test_train_ant.py": 135, "test_figures.py": 99, "test_td3.py": 58,
+    "test_coarse_dynamics.py": 43, "test_gpu_rows.py": 30, "test_sweep.py": 29,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Order the collected tests by module, heaviest module first (MODULE_SECONDS)."""
+    weight = {name: -seconds for name, seconds in MODULE_SECONDS.items()}
+    items.sort(key=lambda item: weight.get(item.path.name, 0))  # stable: file order within

@@ -207,17 +207,20 @@ def test_bad_hyper_and_env_are_rejected():
 
 
 def test_hierarchy_learns_pointmaze(tmp_path):
-    """S3 on PointMaze reaches the goal far more often than an untrained policy."""
+    """S3 on PointMaze reaches the goal far more often than an untrained policy: seeds
+    0-2 scored any-step success 0 untrained and 1.0 from the first epoch of 3,200 steps
+    on (measured 2026-12-17; 4 epochs keep the CPU suite short)."""
     config = dataclasses.replace(
-        TINY, total_env_steps=40 * 50 * 16, num_envs=16, episodes_per_epoch=4, hidden=(64, 64),
+        TINY, total_env_steps=4 * 50 * 16 * 4, num_envs=16, episodes_per_epoch=4, hidden=(64, 64),
         batch_size=64, worker_updates_per_step=0.25, manager_updates_per_step=1.0,
-        learning_starts=500, adjacency_every=20_000, num_eval_episodes=32, eval_every=5,
+        learning_starts=500, adjacency_every=20_000, num_eval_episodes=32, eval_every=1,
     )
     hypers = [algorithm_hyper("s3")]
     result = run_population(config, hypers, [0], ["s3-s0"], run_dir=tmp_path / "run",
                             quiet=True, tensorboard=False)
     first = result.history[0]
     evals = [h["eval/success_any"][0] for h in result.history if "eval/success_any" in h]
+    assert len(evals) == 4
     assert max(evals[-2:]) >= 0.6, evals
     assert (tmp_path / "run" / "metrics.csv").exists()
     assert "worker/critic_loss" in first
