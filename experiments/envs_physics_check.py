@@ -45,6 +45,9 @@ VARIANTS: dict[str, dict] = {
     "euler, iterations 4 ls 8": dict(integrator="euler", iterations=4, ls_iterations=8),
     "rk4, iterations 4 ls 8": dict(integrator="rk4", iterations=4, ls_iterations=8),
     "rk4, iterations 10 ls 10": dict(integrator="rk4", iterations=10, ls_iterations=10),
+    "rk4, iterations 10 ls 10, perturbed 1e-6 (chaos floor)": dict(integrator="rk4", iterations=10,
+                                                                   ls_iterations=10),
+    "rk4, iterations 10 ls 4": dict(integrator="rk4", iterations=10, ls_iterations=4),
     "rk4, iterations 2 ls 4": dict(integrator="rk4", iterations=2, ls_iterations=4),
     "euler, iterations 1 ls 4": dict(integrator="euler", iterations=1, ls_iterations=4),
     "euler, iterations 10 ls 10": dict(integrator="euler", iterations=10, ls_iterations=10),
@@ -180,13 +183,16 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--backend", choices=("c", "mjx"), default="c",
                    help="step the rollouts with C MuJoCo or with MJX (the env's model)")
     a = p.parse_args(argv)
+    names = a.variants.split(";")
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:  # before any rollout runs
+        p.error(f"unknown variants {unknown}; known: {list(VARIANTS)}")
     rng = np.random.default_rng(a.seed)
     starts_ = starts(a.env, a.batch, rng, a.spread)
     noise = rng.uniform(-0.1, 0.1, (a.batch, 15))
     torques = random_torques(rng, a.batch, a.steps, a.torques)
     angle = rng.uniform(0, 2 * np.pi, a.batch)
     pushes = a.push * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    names = a.variants.split(";")
     results = {}
     for name in names:
         perturb = 1e-6 if "perturbed" in name else 0.0

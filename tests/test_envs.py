@@ -586,6 +586,9 @@ def test_envs_physics_check_runs_its_variants_under_bangbang_torques(capsys):
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")][1:]
     assert [r.split("|")[1].strip() for r in rows] == ["rk4 (SPEC)", "euler, iterations 10 ls 10, 10 substeps"]
     assert rows[0].split("|")[2].strip() == "0.000"
+    with pytest.raises(SystemExit):  # a misspelt variant stops it before any rollout
+        check.main(["--env", "antmaze", "--variants", "rk4 (SPEC);rk4, ls 3"])
+    assert "unknown variants ['rk4, ls 3']" in capsys.readouterr().err
 
 
 @pytest.mark.slow
