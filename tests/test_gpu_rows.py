@@ -150,26 +150,36 @@ def test_gpu_rows_resume_flags(tmp_path):
     assert commands["auto"]["task-t"][:4] == ["experiments/sweep.py", "--env", "task", "--sweep"]
 
 
+def run_probe(tmp_path: Path, fake_python: str, **env: str) -> dict[str, list[str]]:
+    """Run ``experiments/gpu_physics_probe.sh`` at CPU size with a fake python (the bash
+    lines ``fake_python``) and no XLA_FLAGS but those in ``env``: the lines each
+    labelled block printed, the column notes left out."""
+    fake = tmp_path / "fakepy"
+    fake.write_text("#!/usr/bin/env bash\n" + fake_python)
+    fake.chmod(0o755)
+    base = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    base.update(OUT=str(tmp_path), WHEELS="none", PY=str(fake), BATCH="8", ACTOR_STEPS="4", **env)
+    proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_physics_probe.sh")],
+                          cwd=REPO, env=base, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    blocks = {}
+    for chunk in proc.stdout.split("== ")[1:]:
+        label, *rows = chunk.strip().splitlines()
+        blocks[label] = [r for r in rows if not r.startswith("(columns")]
+    return blocks
+
+
 def test_gpu_physics_probe_runs_each_variant_with_its_settings(tmp_path):
     """``experiments/gpu_physics_probe.sh``, the next device call's measurement: every
     physics variant reaches bench_envs.py with its overrides (and the command-buffer
     variant with its XLA flag, after any flags already set), every worker variant reaches
     bench_actor_turn.py with its members, batch and matmul precision. A fake python
     echoes each command as the table row the script keeps."""
-    fake = tmp_path / "fakepy"
-    fake.write_text('#!/usr/bin/env bash\n'
-                    'echo "| antfall | XLA_FLAGS=$XLA_FLAGS | P=${JAX_DEFAULT_MATMUL_PRECISION:-} | $* |"\n'
-                    'echo "| static True (no cond) | $* | P=${JAX_DEFAULT_MATMUL_PRECISION:-} | XLA_FLAGS=$XLA_FLAGS |"\n')
-    fake.chmod(0o755)
-    env = {**os.environ, "OUT": str(tmp_path), "WHEELS": "none", "PY": str(fake),
-           "BATCH": "8", "ACTOR_STEPS": "4", "XLA_FLAGS": "--mine"}
-    proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_physics_probe.sh")],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    blocks = {}
-    for chunk in proc.stdout.split("== ")[1:]:
-        label, *rows = chunk.strip().splitlines()
-        blocks[label] = " ".join(r for r in rows if r.startswith("| "))
+    blocks = {label: " ".join(rows) for label, rows in run_probe(
+        tmp_path,
+        'echo "| antfall | XLA_FLAGS=$XLA_FLAGS | P=${JAX_DEFAULT_MATMUL_PRECISION:-} | $* |"\n'
+        'echo "| static True (no cond) | $* | P=${JAX_DEFAULT_MATMUL_PRECISION:-} | XLA_FLAGS=$XLA_FLAGS |"\n',
+        XLA_FLAGS="--mine").items()}
     physics = {k: v for k, v in blocks.items() if k.startswith("physics")}
     assert len(physics) == 6 and all("--batch-sizes 8" in v for v in physics.values())
     assert "--override" not in physics["physics, euler 10/10 (default)"]
@@ -192,21 +202,11 @@ def test_gpu_physics_probe_hands_xla_a_flag_string_it_can_parse(tmp_path):
     start with "--": XLA aborts on any other string, reading it as a file name (a
     leading space cost five of the probe's six physics rows on 2026-12-17). A variant
     that prints no table row reports its last line instead of nothing."""
-    fake = tmp_path / "fakepy"
-    fake.write_text('#!/usr/bin/env bash\n'
-                    'case "$XLA_FLAGS" in ""|--*) ;; *) echo "F parse_flags: could not open \\"$XLA_FLAGS\\""; exit 1;; esac\n'
-                    'case "$*" in *rk4*4*8*) echo "the last line"; exit 1;; esac\n'
-                    'echo "| antfall | XLA_FLAGS=$XLA_FLAGS |"; echo "| static True (no cond) | ok |"\n')
-    fake.chmod(0o755)
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    env.update(OUT=str(tmp_path), WHEELS="none", PY=str(fake), BATCH="8", ACTOR_STEPS="4")
-    proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_physics_probe.sh")],
-                          cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    blocks = {}
-    for chunk in proc.stdout.split("== ")[1:]:
-        label, *rows = chunk.strip().splitlines()
-        blocks[label] = [r for r in rows if not r.startswith("(columns")]
+    blocks = run_probe(
+        tmp_path,
+        'case "$XLA_FLAGS" in ""|--*) ;; *) echo "F parse_flags: could not open \\"$XLA_FLAGS\\""; exit 1;; esac\n'
+        'case "$*" in *rk4*4*8*) echo "the last line"; exit 1;; esac\n'
+        'echo "| antfall | XLA_FLAGS=$XLA_FLAGS |"; echo "| static True (no cond) | ok |"\n')
     assert len(blocks) == 11
     failed = {k for k, v in blocks.items() if v and v[0].startswith("failed")}
     assert failed == {"physics, rk4 4/8"}, blocks
