@@ -215,4 +215,3 @@ def test_gpu_physics_probe_hands_xla_a_flag_string_it_can_parse(tmp_path):
     assert blocks["physics, euler 10/10, device-side while loops"][0] == (
         "| antfall | XLA_FLAGS=--xla_gpu_enable_command_buffer=+WHILE,+CONDITIONAL |")
     assert all(v for v in blocks.values())
-
