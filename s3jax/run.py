@@ -8,6 +8,7 @@ the device.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import datetime
 import json
@@ -161,9 +162,10 @@ def run_population(
     # reuses the executable, so every epoch's and evaluation's wall time below is run
     # time only (on GPU a scan's dispatch is not asynchronous, so dispatch and device
     # wait cannot be told apart after the fact).
-    clock.time_compile("epoch", trainer.epoch_population, state, hyper, start_epoch)
-    clock.time_compile("evaluation", trainer.evaluate_population, state,
-                       eval_keys(start_epoch), hyper)
+    clock.compile_ahead({
+        "epoch": (trainer.epoch_population, (state, hyper, start_epoch)),
+        "evaluation": (trainer.evaluate_population, (state, eval_keys(start_epoch), hyper)),
+    })
     for epoch in range(start_epoch, stop):
         t0 = time.time()
         state, metrics = trainer.epoch_population(state, hyper, epoch)
@@ -269,11 +271,31 @@ class _Clock:
     saves: list[float] = dataclasses.field(default_factory=list)
     save_prior_s: float = 5.0  # a save's estimate until this call times one
 
-    def time_compile(self, name: str, jitted, *args) -> None:
-        """Trace and compile ``jitted`` for ``args`` (nothing runs) and record the time."""
+    compile_wall_s: float | None = None
+
+    def compile_ahead(self, programs: dict[str, tuple]) -> None:
+        """Trace, lower and compile each ``name: (jitted, args)`` (nothing runs).
+
+        Tracing and lowering are Python and take turns; XLA's compile releases the GIL,
+        so each program compiles in its own thread while the next one is traced. On the
+        2-core CPU this took the tiny Ant programs' 41 s to 28 s (2026-12-17). Records
+        each program's time from its trace to its executable (these overlap) and the
+        wall time of all, ``compile_wall_s``; a compile's error is raised here.
+        """
         t0 = time.time()
-        jitted.lower(*args).compile()
-        self.compile[name] = time.time() - t0
+
+        def compile_one(name: str, lowered, started: float) -> None:
+            lowered.compile()
+            self.compile[name] = time.time() - started
+
+        with concurrent.futures.ThreadPoolExecutor(len(programs)) as pool:
+            futures = []
+            for name, (jitted, args) in programs.items():
+                started = time.time()
+                futures.append(pool.submit(compile_one, name, jitted.lower(*args), started))
+            for future in futures:
+                future.result()
+        self.compile_wall_s = time.time() - t0
 
     @staticmethod
     def _typical(times: list[float]) -> float:
@@ -322,7 +344,7 @@ def _peak_gib() -> float | None:
 
 # What ``summary.json`` keeps of each call of a run.
 _CALL_FIELDS = ("date", "device", "stopped", "first_epoch", "last_epoch", "epochs_run",
-                "wall_s", "compile_s", "median_epoch_s", "checkpoint_saves")
+                "wall_s", "compile_s", "compile_wall_s", "median_epoch_s", "checkpoint_saves")
 
 
 def _previous_calls(summary: dict) -> list[dict]:
@@ -362,7 +384,8 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         # whole epochs only: what the run trains towards (total_env_steps rounded down)
         "planned_env_steps_per_member": trainer.num_epochs * trainer.steps_per_epoch,
         "wall_s": time.time() - clock.start,
-        "compile_s": clock.compile,
+        "compile_s": clock.compile,  # each program's, overlapping (_Clock.compile_ahead)
+        "compile_wall_s": clock.compile_wall_s,
         "first_epoch_s": clock.epochs[0] if clock.epochs else None,
         "median_epoch_s": epoch_s,
         "median_eval_s": float(np.median(clock.evals)) if clock.evals else None,

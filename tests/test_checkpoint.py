@@ -279,6 +279,10 @@ def test_compile_is_timed_apart_from_the_epochs(tmp_path):
     # a tiny CPU epoch is far cheaper than its compile, and the first no longer carries it
     assert summary["first_epoch_s"] < 0.5 * compile_s["epoch"]
     assert summary["first_epoch_s"] < 3 * summary["median_epoch_s"] + 1.0
+    # the two compiles overlap: together they take at least the longer, at most the sum
+    wall = summary["compile_wall_s"]
+    assert max(compile_s.values()) <= wall + 0.01 <= sum(compile_s.values()) + 0.5
+    assert summary["calls"][-1]["compile_wall_s"] == wall
     # provenance of the float32 matmul arithmetic (JAX's default allows TF32 on GPUs)
     assert summary["matmul_precision"] == str(jax.config.jax_default_matmul_precision)
     assert summary["xla_flags"] == os.environ.get("XLA_FLAGS", "")
