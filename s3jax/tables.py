@@ -120,7 +120,7 @@ def provenance(run_dirs: Iterable[str | Path]) -> str:
     ``calls``) with their count, the first call's compile (later calls load it from XLA's
     cache), epoch and evaluation times from :func:`epoch_timing`."""
     head = ["Task", "run", "card", "finished (UTC)", "env steps / member", "members",
-            "wall s (calls)", "compile s (epoch / evaluation)", "epoch s",
+            "wall s (calls)", "compile s (epoch / evaluation; wall)", "epoch s",
             "evaluation s (with its record)", "env steps/s", "peak GiB"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run_dir in run_dirs:
@@ -137,7 +137,9 @@ def provenance(run_dirs: Iterable[str | Path]) -> str:
             TASKS.get(record["config"]["env"], record["config"]["env"]), Path(run_dir).name,
             s["device"], s["date"].replace("T", " ")[:16], _steps(s["env_steps_per_member"]),
             str(len(record["labels"])), f"{_num(wall, ',.0f')} ({len(calls)})",
-            f"{_num(compile_s.get('epoch'), '.0f')} / {_num(compile_s.get('evaluation'), '.0f')}",
+            f"{_num(compile_s.get('epoch'), '.0f')} / {_num(compile_s.get('evaluation'), '.0f')}"
+            + (f"; {_num(calls[0]['compile_wall_s'], '.0f')}"
+               if calls[0].get("compile_wall_s") is not None else ""),
             _num(timing["epoch_s"], ".1f"), _num(timing["eval_s"], ".1f"),
             _num(timing["env_steps_per_s"], ",.0f"), _num(s["peak_device_gib"], ".2f"),
         ]) + " |")

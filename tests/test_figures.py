@@ -404,7 +404,10 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
                         {"wall_s": 1000.0, "compile_s": {"epoch": 12.0, "evaluation": 8.0}}]
     (resumed / "summary.json").write_text(json.dumps(summary))
     cells = _cells(tables.provenance([resumed]).splitlines()[2])
-    assert cells[6:8] == ["1,500 (2)", "55 / 17"]
+    assert cells[6:8] == ["1,500 (2)", "55 / 17"]  # a summary from before compile_wall_s
+    summary["calls"][0]["compile_wall_s"] = 60.2  # the two compiles overlapped
+    (resumed / "summary.json").write_text(json.dumps(summary))
+    assert _cells(tables.provenance([resumed]).splitlines()[2])[7] == "55 / 17; 60"
 
 
 def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, capsys):
