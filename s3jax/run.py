@@ -270,17 +270,17 @@ class _Clock:
     evals: list[float] = dataclasses.field(default_factory=list)
     saves: list[float] = dataclasses.field(default_factory=list)
     save_prior_s: float = 5.0  # a save's estimate until this call times one
-
     compile_wall_s: float | None = None
 
     def compile_ahead(self, programs: dict[str, tuple]) -> None:
         """Trace, lower and compile each ``name: (jitted, args)`` (nothing runs).
 
         Tracing and lowering are Python and take turns; XLA's compile releases the GIL,
-        so each program compiles in its own thread while the next one is traced. On the
-        2-core CPU this took the tiny Ant programs' 41 s to 28 s (2026-12-17). Records
-        each program's time from its trace to its executable (these overlap) and the
-        wall time of all, ``compile_wall_s``; a compile's error is raised here.
+        so each program compiles in its own thread while the next one is traced (the
+        AntFall RK4 row's two programs: 132-145 s one after the other, 98 s overlapped,
+        2-core CPU, docs/benchmarks.md). Records each program's time from its trace to
+        its executable (these overlap) and the wall time of all, ``compile_wall_s``; a
+        compile's error is raised here.
         """
         t0 = time.time()
 
