@@ -65,7 +65,15 @@ def main(argv: list[str] | None = None) -> str:
     if a.repeats < 1:
         p.error("--repeats must be at least 1")
     pop = load_sweep(a.sweep, TrainConfig(env=a.env), a.set)[0]
-    jax.config.update("jax_enable_compilation_cache", False)
+    cache_was = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)  # real compiles to time
+    try:
+        return _bench(a, pop)
+    finally:
+        jax.config.update("jax_enable_compilation_cache", cache_was)
+
+
+def _bench(a: argparse.Namespace, pop) -> str:
     trainer = make_train(pop.config)
     hypers = stack_hypers(pop.hypers)
     state = trainer.init_population(jnp.stack([jax.random.PRNGKey(s) for s in pop.seeds]),

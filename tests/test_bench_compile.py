@@ -42,6 +42,7 @@ def test_bench_compile_prints_a_row_per_mode_and_trial(tmp_path):
                        "--set", "seeds=[0]", "--set", "config.num_envs=4",
                        "--set", "config.num_eval_episodes=4", "--out", str(out)])
     assert out.read_text() == text
+    assert jax.config.jax_enable_compilation_cache  # restored for the tests after it
     rows = [r for r in text.splitlines() if r.startswith("| ") and r[2].isalpha()][1:]
     assert [r.split("|")[1].strip() for r in rows] == ["one after the other", "overlapped"]
     for r in rows:
