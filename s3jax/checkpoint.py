@@ -28,7 +28,7 @@ import orbax.checkpoint as ocp
 from s3jax.config import Hyper, TrainConfig, env_overrides_from
 
 # Fields a resumed run may change without invalidating the saved state.
-RESUMABLE_FIELDS = ("total_env_steps", "eval_every", "num_eval_episodes")
+RESUMABLE_FIELDS = ("total_env_steps", "eval_every", "num_eval_episodes", "update_unroll")
 
 
 def config_record(config: TrainConfig, hypers: list[Hyper], labels: list[str]) -> dict:

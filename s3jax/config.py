@@ -177,6 +177,9 @@ class TrainConfig:
     on a GPU a small step is latency-bound, so fewer steps at a larger batch can sample
     as many transitions in less time (a reduced setting; timed only together with
     other reductions, docs/benchmarks.md).
+    ``update_unroll`` unrolls each of the three gradient-step scans that many steps per
+    loop iteration: the same updates (up to float summation order), fewer loop trips,
+    a longer compile; a speed setting only, so a run may resume under another value.
     """
 
     env: str = "antpush"
@@ -198,6 +201,7 @@ class TrainConfig:
     actor_delay: int = 1
     off_policy_correction: bool = True
     correction_samples: int = 10
+    update_unroll: int = 1
     time_limit: str = "terminal"
     mdn_components: int = 4
     mdn_hidden: tuple[int, ...] = (256, 256)
@@ -228,7 +232,7 @@ class TrainConfig:
             "total_env_steps", "num_envs", "episodes_per_epoch", "batch_size",
             "worker_buffer_size", "manager_buffer_size", "actor_delay", "mdn_components",
             "cvar_samples", "adjacency_k", "adjacency_every", "adjacency_batch",
-            "num_eval_episodes", "eval_every", "correction_samples",
+            "num_eval_episodes", "eval_every", "correction_samples", "update_unroll",
         )
         for name in positive:
             if getattr(self, name) < 1:

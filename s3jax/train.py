@@ -221,7 +221,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
 
         keys = jax.random.split(key, n_lo)
         idx = update_index + jnp.arange(n_lo)
-        state, metrics = jax.lax.scan(one, agent.worker, (keys, idx))
+        state, metrics = jax.lax.scan(
+            one, agent.worker, (keys, idx), unroll=config.update_unroll
+        )
         return agent.replace(worker=state), jax.tree.map(jnp.mean, metrics)
 
     def update_manager(agent: Agent, buffer, key, hyper, update_index):
@@ -252,7 +254,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
 
         keys = jax.random.split(key, n_hi)
         idx = update_index + jnp.arange(n_hi)
-        state, metrics = jax.lax.scan(one, agent.manager, (keys, idx))
+        state, metrics = jax.lax.scan(
+            one, agent.manager, (keys, idx), unroll=config.update_unroll
+        )
         return agent.replace(manager=state), jax.tree.map(jnp.mean, metrics)
 
     def update_mdn(agent: Agent, buffer, key, hyper):
@@ -262,7 +266,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             targets = cd.mdn_target(item.obs, item.next_obs, gd)
             return cd.mdn_update(mdn, state, inputs, targets, hyper.mdn_lr)
 
-        state, nll = jax.lax.scan(one, agent.mdn, jax.random.split(key, n_mdn))
+        state, nll = jax.lax.scan(
+            one, agent.mdn, jax.random.split(key, n_mdn), unroll=config.update_unroll
+        )
         return agent.replace(mdn=state), jnp.mean(nll)
 
     def learn(agent, ts_buffers, key, hyper, update_count):

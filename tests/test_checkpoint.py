@@ -363,6 +363,21 @@ def test_resume_of_another_configuration_is_refused(stopped, change, message):
     assert RunCheckpointer(stopped.run_dir).latest_epoch() == 0
 
 
+def test_a_speed_setting_may_change_on_resume():
+    """``update_unroll`` changes how the update scans loop, not what they compute: a run
+    may resume under another value, and records from before the field resume too."""
+    from s3jax.checkpoint import check_compatible, config_record
+
+    saved = config_record(CONFIG, HYPERS, ["a", "b"])
+    check_compatible(saved, config_record(dataclasses.replace(CONFIG, update_unroll=8),
+                                          HYPERS, ["a", "b"]))
+    del saved["config"]["update_unroll"]  # a run recorded before the field existed
+    check_compatible(saved, config_record(CONFIG, HYPERS, ["a", "b"]))
+    with pytest.raises(ValueError, match="num_envs"):
+        check_compatible(saved, config_record(dataclasses.replace(CONFIG, num_envs=4),
+                                              HYPERS, ["a", "b"]))
+
+
 def test_the_env_config_a_run_trained_with_is_kept_and_checked(stopped, tmp_path):
     """config.json keeps the env's whole config, defaults included (``env_config``): a
     run saved under a default that has changed since (here the point's speed, as the

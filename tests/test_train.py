@@ -88,6 +88,28 @@ def test_the_epochs_learning_steps_are_exposed_and_each_moves_its_own_level(popu
     assert np.isfinite(float(nll))
 
 
+def test_unrolled_update_scans_make_the_same_updates(population):
+    """``update_unroll`` is a speed setting: unrolled 4 steps a loop trip (the periods'
+    step counts, 20 and 2, are not multiples of it), each learning step moves the
+    networks as the rolled scan does, up to float summation order."""
+    trainer, hypers, state, _, _ = population
+    unrolled = make_train(dataclasses.replace(TINY, update_unroll=4), env=PointMaze())
+    ts = jax.tree.map(lambda x: x[2], state)
+    hyper = jax.tree.map(lambda x: x[2], hypers)
+    key = jax.random.PRNGKey(5)
+    for name, buffer in (("update_worker", ts.worker_buffer),
+                         ("update_manager", ts.manager_buffer)):
+        rolled = getattr(trainer, name)(ts.agent, buffer, key, hyper, 0)
+        fast = getattr(unrolled, name)(ts.agent, buffer, key, hyper, 0)
+        assert _changed(ts.agent, rolled[0])
+        for a, b in zip(jax.tree.leaves(rolled), jax.tree.leaves(fast), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+    rolled = trainer.update_mdn(ts.agent, ts.manager_buffer, key, hyper)
+    fast = unrolled.update_mdn(ts.agent, ts.manager_buffer, key, hyper)
+    for a, b in zip(jax.tree.leaves(rolled), jax.tree.leaves(fast), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
 def test_bench_parts_time_every_piece_of_the_epoch(population):
     """``experiments/bench_train.py --parts`` on the CPU: every part compiles and runs."""
     from experiments import bench_train as bench
@@ -149,6 +171,7 @@ def test_evaluation_protocols(population):
         ({"batch_size": 10_000}, "larger than"),
         ({"worker_batch_size": 10_000}, "larger than worker_buffer_size"),
         ({"worker_batch_size": 0}, "worker_batch_size"),
+        ({"update_unroll": 0}, "update_unroll"),
         ({"algo": "ppo"}, "unknown algorithm"),
         ({"time_limit": "sometimes"}, "time_limit"),
     ],
