@@ -48,7 +48,7 @@ def filled(buffer, key):
     leaves, tree = jax.tree.flatten(buffer.data)
     keys = jax.random.split(key, len(leaves))
     data = [jax.random.normal(k, x.shape, x.dtype) if jnp.issubdtype(x.dtype, jnp.floating)
-            else x for k, x in zip(keys, leaves)]
+            else x for k, x in zip(keys, leaves, strict=True)]
     return buffer.replace(data=jax.tree.unflatten(tree, data),
                           size=jnp.full_like(buffer.size, buffer.capacity))
 
