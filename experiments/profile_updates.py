@@ -6,17 +6,19 @@ a small step can be bound by the kernels it launches and the loop's trip back to
 host rather than by its arithmetic. This script, for a sweep file's population (the very
 shapes a GPU row runs, buffers filled with random rows):
 
-1. times ``--periods`` periods' worth of each part at each ``--unroll`` (the
-   ``TrainConfig.update_unroll`` a run would use), us per gradient step and s per epoch;
-2. with ``--trace``, records one call of each part at ``update_unroll=1`` with
+1. times ``--periods`` periods' worth of each part under each ``--variants`` entry (a
+   ``TrainConfig`` change a run could make: ``update_unroll``, ``stacked_critic``, ...),
+   us per gradient step and s per epoch;
+2. with ``--trace``, records one call of each part under each variant with
    ``jax.profiler`` and sums the device's kernel events: kernels per gradient step,
    kernel time against wall time per step (the gap is launch overhead and host waits),
-   and the costliest kernels by name.
+   and, for the first variant, the costliest kernels by name.
 
 Prints markdown tables; writes them to --out.
 
     python experiments/profile_updates.py --env antpush \
-        --sweep experiments/sweeps/table1_fast_blocks_ls4_gpu.yaml --unroll 1,4,16 --trace
+        --sweep experiments/sweeps/table1_fast_blocks_ls4_gpu.yaml --trace \
+        --variants "update_unroll=1;update_unroll=4;update_unroll=16;stacked_critic=true"
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import yaml
 
 from s3jax.config import TrainConfig, stack_hypers
 from s3jax.sweep import load_sweep
@@ -118,6 +121,26 @@ def kernel_family(name: str) -> str:
     return re.sub(r"([._]\d+)+$", "", name)
 
 
+def parse_variants(text: str) -> list[dict]:
+    """``"update_unroll=4;stacked_critic=true,update_unroll=4"`` -> a list of field dicts
+    (YAML values; an empty entry is the sweep's config unchanged)."""
+    variants = []
+    for entry in text.split(";"):
+        fields = {}
+        for item in filter(None, (x.strip() for x in entry.split(","))):
+            name, sep, value = (x.strip() for x in item.partition("="))
+            if not sep or name not in {f.name for f in dataclasses.fields(TrainConfig)}:
+                raise ValueError(f"variant {entry!r}: {item!r} is not FIELD=VALUE of a "
+                                 "TrainConfig field")
+            fields[name] = yaml.safe_load(value)
+        variants.append(fields)
+    return variants
+
+
+def label(fields: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in fields.items()) or "as the sweep"
+
+
 def trace_summary(fn, args, grad_steps: int, wall_s: float, top: int) -> list[str]:
     with tempfile.TemporaryDirectory() as d:
         with jax.profiler.trace(d):
@@ -152,22 +175,29 @@ def main(argv: list[str] | None = None) -> str:
     p.add_argument("--sweep", required=True, help="YAML file (see s3jax/sweep.py)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override the sweep file, as experiments/sweep.py --set")
-    p.add_argument("--unroll", default="1,4,16", help="comma-separated update_unroll values")
+    p.add_argument("--variants", default="update_unroll=1;update_unroll=4;update_unroll=16",
+                   help="';'-separated config changes, each 'FIELD=VALUE[,FIELD=VALUE]'")
     p.add_argument("--parts", default=",".join(PARTS))
     p.add_argument("--periods", type=int, default=5,
                    help="manager periods of updates per timed call (an epoch has T / c)")
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--trace", action="store_true", help="profile each part at unroll 1")
+    p.add_argument("--trace", action="store_true", help="profile each part and variant")
     p.add_argument("--top", type=int, default=10, help="kernels listed per traced part")
     p.add_argument("--out", default=None, help="also write the tables here")
     a = p.parse_args(argv)
-    unrolls = [int(u) for u in a.unroll.split(",")]
     parts = a.parts.split(",")
     unknown = sorted(set(parts) - set(PARTS))
-    if unknown or a.periods < 1 or a.repeats < 1 or min(unrolls) < 1:
-        p.error(f"parts must be among {PARTS} (got {unknown or parts}); periods, repeats "
-                "and unrolls must be >= 1")
+    if unknown or a.periods < 1 or a.repeats < 1:
+        p.error(f"parts must be among {PARTS} (got {unknown or parts}); periods and repeats "
+                "must be >= 1")
     pop = load_sweep(a.sweep, TrainConfig(env=a.env), a.set)[0]
+    try:
+        variants = parse_variants(a.variants)
+        configs = [dataclasses.replace(pop.config, **v) for v in variants]
+        for config in configs:
+            config.validate()
+    except (ValueError, TypeError) as err:
+        p.error(str(err))
     hypers = stack_hypers(pop.hypers)
     members = len(pop.labels)
     device = jax.devices()[0]
@@ -177,42 +207,38 @@ def main(argv: list[str] | None = None) -> str:
         f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; --set "
         f"{' '.join(a.set) or 'none'}; {a.periods} periods a call, best of {a.repeats}",
         "",
-        "| part | update_unroll | steps per period | compile + first call s | "
+        "| part | variant | steps per period | compile + first call s | "
         "us per gradient step | s per epoch |",
         "|---|---|---|---|---|---|",
     ]
     print("\n".join(lines), flush=True)
-    state, walls = None, {}
-    for unroll in unrolls:
-        config = dataclasses.replace(pop.config, update_unroll=unroll)
+    keys = jax.random.split(jax.random.PRNGKey(2), members)
+    traces = []
+    for v, (fields, config) in enumerate(zip(variants, configs, strict=True)):
         trainer = make_train(config)
         periods_per_epoch = trainer.env.episode_length // config.manager_period
-        if state is None:
-            seeds = jnp.stack([jax.random.PRNGKey(s) for s in pop.seeds])
-            state = trainer.init_population(seeds, hypers)
-            kw, km = jax.random.split(jax.random.PRNGKey(1))
-            state = state.replace(
-                worker_buffer=jax.vmap(filled)(state.worker_buffer,
-                                               jax.random.split(kw, members)),
-                manager_buffer=jax.vmap(filled)(state.manager_buffer,
-                                                jax.random.split(km, members)))
-        keys = jax.random.split(jax.random.PRNGKey(2), members)
+        state = trainer.init_population(jnp.stack([jax.random.PRNGKey(s) for s in pop.seeds]),
+                                        hypers)
+        kw, km = jax.random.split(jax.random.PRNGKey(1))
+        state = state.replace(
+            worker_buffer=jax.vmap(filled)(state.worker_buffer, jax.random.split(kw, members)),
+            manager_buffer=jax.vmap(filled)(state.manager_buffer, jax.random.split(km, members)))
         for part in parts:
             fn = part_program(trainer, part, a.periods)
             first, best = best_of(fn, (state, keys, hypers), a.repeats)
             n = steps_per_period(config, part) * a.periods
-            walls[(part, unroll)] = (fn, best, n)
-            lines.append(f"| {part} | {unroll} | {steps_per_period(config, part)} | "
+            lines.append(f"| {part} | {label(fields)} | {steps_per_period(config, part)} | "
                          f"{first:.1f} | {best / n * 1e6:.0f} | "
                          f"{best / a.periods * periods_per_epoch:.2f} |")
             print(lines[-1], flush=True)
-    if a.trace:
-        for part in parts:
-            fn, best, n = walls[(part, unrolls[0])]
-            lines += ["", f"**{part}** at update_unroll {unrolls[0]}, one traced call of "
-                      f"{n} gradient steps for the {members} members:", ""]
-            lines += trace_summary(fn, (state, keys, hypers), n, best, a.top)
-            print("\n".join(lines[-(a.top + 6):]), flush=True)
+            if a.trace:
+                summary = trace_summary(fn, (state, keys, hypers), n, best, a.top)
+                block = ["", f"**{part}**, {label(fields)}: one traced call of {n} gradient "
+                         f"steps for the {members} members:", ""]
+                block += summary if v == 0 else summary[:1]
+                traces += block
+                print("\n".join(block), flush=True)
+    lines += traces
     text = "\n".join(lines) + "\n"
     if a.out:
         Path(a.out).write_text(text)

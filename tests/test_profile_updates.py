@@ -29,20 +29,26 @@ def test_every_part_is_timed_at_every_unroll_and_traced(tmp_path):
     out = tmp_path / "p.md"
     text = prof.main(["--env", "pointmaze", "--sweep", str(ALGOS), "--set", "seeds=[0]",
                       "--set", "config.num_envs=4", "--set", "config.hidden=[16, 16]",
-                      "--unroll", "1,2", "--periods", "2", "--repeats", "1", "--trace",
+                      "--variants", "update_unroll=1;update_unroll=2,stacked_critic=true",
+                      "--periods", "2", "--repeats", "1", "--trace",
                       "--top", "3", "--out", str(out)])
     assert out.read_text() == text
-    rows = [r.split("|")[1:3] for r in text.splitlines() if r.startswith("| ") and
-            r.split("|")[2].strip().isdigit()]
-    assert [(p.strip(), int(u)) for p, u in rows] == [
-        (p, u) for u in (1, 2) for p in ("worker", "manager", "mdn")]
+    rows = [r.split("|")[1:3] for r in text.splitlines()
+            if r.startswith("| ") and r.split("|")[3].strip().isdigit()]
+    variants = ("update_unroll=1", "update_unroll=2, stacked_critic=True")
+    assert [(p.strip(), v.strip()) for p, v in rows] == [
+        (p, v) for v in variants for p in ("worker", "manager", "mdn")]
     for part in ("worker", "manager", "mdn"):
-        assert f"**{part}** at update_unroll 1" in text
-    assert text.count("device events per gradient step") == 3
+        for v in variants:
+            assert f"**{part}**, {v}: one traced call" in text
+    assert text.count("device events per gradient step") == 6
+    assert text.count("| kernel | count per step |") == 3  # kernels listed for the first
 
 
 def test_bad_arguments_are_refused_before_anything_is_built():
     with pytest.raises(SystemExit):
         prof.main(["--sweep", str(ALGOS), "--parts", "critic"])
     with pytest.raises(SystemExit):
-        prof.main(["--sweep", str(ALGOS), "--unroll", "0"])
+        prof.main(["--sweep", str(ALGOS), "--variants", "update_unroll=0"])
+    with pytest.raises(SystemExit):
+        prof.main(["--sweep", str(ALGOS), "--variants", "unrol=4"])
