@@ -7,7 +7,7 @@ host rather than by its arithmetic. This script, for a sweep file's population (
 shapes a GPU row runs, buffers filled with random rows):
 
 1. times ``--periods`` periods' worth of each part under each ``--variants`` entry (a
-   ``TrainConfig`` change a run could make: ``update_unroll``, ``stacked_critic``, ...),
+   ``TrainConfig`` change a run could make: ``update_unroll``, ``worker_batch_size``, ...),
    us per gradient step and s per epoch;
 2. with ``--trace``, records one call of each part under each variant with
    ``jax.profiler`` and sums the device's kernel events: kernels per gradient step,
@@ -18,7 +18,7 @@ Prints markdown tables; writes them to --out.
 
     python experiments/profile_updates.py --env antpush \
         --sweep experiments/sweeps/table1_fast_blocks_ls4_gpu.yaml --trace \
-        --variants "update_unroll=1;update_unroll=4;update_unroll=16;stacked_critic=true"
+        --variants "update_unroll=1;update_unroll=4;update_unroll=16"
 """
 
 from __future__ import annotations

@@ -180,9 +180,6 @@ class TrainConfig:
     ``update_unroll`` unrolls each of the three gradient-step scans that many steps per
     loop iteration: the same updates (up to float summation order), fewer loop trips,
     a longer compile; a speed setting only, so a run may resume under another value.
-    ``stacked_critic`` stores each level's twin critics stacked on one axis
-    (:class:`s3jax.networks.StackedTwinCritic`): the same function in fewer kernels, but
-    another parameter layout, so it is part of a checkpoint's structure.
     """
 
     env: str = "antpush"
@@ -205,7 +202,6 @@ class TrainConfig:
     off_policy_correction: bool = True
     correction_samples: int = 10
     update_unroll: int = 1
-    stacked_critic: bool = False
     time_limit: str = "terminal"
     mdn_components: int = 4
     mdn_hidden: tuple[int, ...] = (256, 256)

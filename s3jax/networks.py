@@ -1,5 +1,4 @@
-"""Flax MLPs shared by both TD3 levels: a generic MLP, the actor and the twin critic
-(two networks, or the same two stacked on one axis).
+"""Flax MLPs shared by both TD3 levels: a generic MLP, the actor and the twin critic.
 
 Initialisation follows PyTorch's default ``nn.Linear`` (used by the HRAC and HIRO reference
 code): kernel and bias are both drawn from ``uniform(-1/sqrt(fan_in), 1/sqrt(fan_in))``.
@@ -93,32 +92,3 @@ class TwinCritic(nn.Module):
         q1 = MLP(self.hidden, 1, name="q1")(x)[..., 0]
         q2 = MLP(self.hidden, 1, name="q2")(x)[..., 0]
         return q1, q2
-
-
-class StackedTwinCritic(nn.Module):
-    """:class:`TwinCritic` with the two Q networks' parameters stacked on a leading axis 2.
-
-    The same function, initialised the same way; but each layer of both networks is one
-    batched matmul and one bias-and-ReLU fusion instead of two, so a gradient step
-    launches fewer, larger kernels (a small step on a GPU is bound by its launches).
-    The parameters are ``{"q": MLP params, each leaf [2, ...]}``;
-    :func:`stack_twin_params` converts a :class:`TwinCritic`'s.
-    """
-
-    hidden: tuple[int, ...] = (300, 300)
-
-    @nn.compact
-    def __call__(self, obs: jax.Array, action: jax.Array) -> tuple[jax.Array, jax.Array]:
-        x = jnp.concatenate([obs, action], axis=-1)
-        twins = nn.vmap(
-            MLP, variable_axes={"params": 0}, split_rngs={"params": True},
-            in_axes=None, out_axes=0, axis_size=2,
-        )(self.hidden, 1, name="q")
-        q = twins(x)[..., 0]
-        return q[0], q[1]
-
-
-def stack_twin_params(params: dict) -> dict:
-    """A :class:`TwinCritic`'s parameters as the equivalent :class:`StackedTwinCritic`'s."""
-    inner = params["params"]
-    return {"params": {"q": jax.tree.map(lambda a, b: jnp.stack([a, b]), inner["q1"], inner["q2"])}}

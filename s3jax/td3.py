@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from s3jax.networks import Actor, StackedTwinCritic, TwinCritic
+from s3jax.networks import Actor, TwinCritic
 
 Params = Any
 PenaltyFn = Callable[[jax.Array, jax.Array], jax.Array]
@@ -99,15 +99,12 @@ class TD3Networks:
       action_scale: per-dimension bound, actions live in ``[-scale, scale]`` (worker
         ``(30.0,) * 8``; manager ``(10.0, 10.0)`` or ``(10.0, 10.0, 0.5)``).
       hidden: hidden layer sizes of actor and both critics.
-      stacked_critic: the twin critics as one :class:`StackedTwinCritic` (the same
-        function; fewer, larger kernels) instead of two networks.
     """
 
     obs_size: int
     action_size: int
     action_scale: tuple[float, ...]
     hidden: tuple[int, ...] = (300, 300)
-    stacked_critic: bool = False
 
     def __post_init__(self) -> None:
         if len(self.action_scale) != self.action_size:
@@ -121,9 +118,9 @@ class TD3Networks:
         return Actor(self.action_size, self.hidden)
 
     @property
-    def critic(self) -> TwinCritic | StackedTwinCritic:
+    def critic(self) -> TwinCritic:
         """The flax twin-critic module."""
-        return StackedTwinCritic(self.hidden) if self.stacked_critic else TwinCritic(self.hidden)
+        return TwinCritic(self.hidden)
 
     @property
     def scale(self) -> jax.Array:

@@ -146,12 +146,11 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
     subgoal_scale = hi.subgoal_scale(gd)
     manager_nets = TD3Networks(
         obs_size=obs_size + gd, action_size=gd, action_scale=tuple(float(s) for s in subgoal_scale),
-        hidden=config.hidden, stacked_critic=config.stacked_critic,
+        hidden=config.hidden,
     )
     worker_nets = TD3Networks(
         obs_size=obs_size + gd, action_size=act_size,
         action_scale=(float(env.action_limit),) * act_size, hidden=config.hidden,
-        stacked_critic=config.stacked_critic,
     )
     mdn = cd.MDN(num_components=config.mdn_components, out_dim=gd, hidden=config.mdn_hidden)
     low, high = env.world_bounds

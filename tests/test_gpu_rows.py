@@ -241,3 +241,18 @@ def test_gpu_precision_probe_runs_each_check_with_its_settings(tmp_path):
     assert "--override integrator=rk4 --override ls_iterations=4 --override matmul_precision=highest" in (
         blocks["physics, rk4 10/4, highest"])
     assert all("--batch-sizes 8" in v for k, v in blocks.items() if k.startswith("physics"))
+
+
+def test_gpu_profile_updates_times_every_variant_then_triton_gemms(tmp_path):
+    """``experiments/gpu_profile_updates.sh``: profile_updates.py on the AntPush row's
+    population, every default variant traced, then the worker and manager steps again
+    under XLA's Triton GEMMs. A fake python echoes each command as a table row."""
+    blocks = {label: " ".join(rows) for label, rows in run_probe(
+        tmp_path, 'echo "| $* | XLA_FLAGS=${XLA_FLAGS:-} |"\n', "gpu_profile_updates.sh").items()}
+    assert sorted(blocks) == ["XLA_FLAGS=--xla_gpu_triton_gemm_any=True", "updates, each variant"]
+    first = blocks["updates, each variant"]
+    assert "--env antpush --sweep experiments/sweeps/table1_fast_blocks_ls4_gpu.yaml" in first
+    assert "--variants update_unroll=1;update_unroll=4;update_unroll=16 --trace" in first
+    assert f"--out {tmp_path}/profile_updates.md | XLA_FLAGS= |" in first
+    triton = blocks["XLA_FLAGS=--xla_gpu_triton_gemm_any=True"]
+    assert "--parts worker,manager" in triton and "XLA_FLAGS=--xla_gpu_triton_gemm_any=True" in triton

@@ -29,13 +29,13 @@ def test_every_part_is_timed_at_every_unroll_and_traced(tmp_path):
     out = tmp_path / "p.md"
     text = prof.main(["--env", "pointmaze", "--sweep", str(ALGOS), "--set", "seeds=[0]",
                       "--set", "config.num_envs=4", "--set", "config.hidden=[16, 16]",
-                      "--variants", "update_unroll=1;update_unroll=2,stacked_critic=true",
+                      "--variants", "update_unroll=1;update_unroll=2,correction_samples=4",
                       "--periods", "2", "--repeats", "1", "--trace",
                       "--top", "3", "--out", str(out)])
     assert out.read_text() == text
     rows = [r.split("|")[1:3] for r in text.splitlines()
             if r.startswith("| ") and r.split("|")[3].strip().isdigit()]
-    variants = ("update_unroll=1", "update_unroll=2, stacked_critic=True")
+    variants = ("update_unroll=1", "update_unroll=2, correction_samples=4")
     assert [(p.strip(), v.strip()) for p, v in rows] == [
         (p, v) for v in variants for p in ("worker", "manager", "mdn")]
     for part in ("worker", "manager", "mdn"):

@@ -316,37 +316,3 @@ def test_bench_actor_turn_times_both_variants():
     ], out
     for r in rows:
         assert float(r.split("|")[3]) > 0, out
-
-
-def test_stacked_twin_critic_is_the_twin_critic_in_one_layout():
-    """``stacked_critic=True`` changes the parameter layout, not TD3: on the same
-    parameters (``stack_twin_params``) both critics give the same Q values, and a TD3
-    step (critic, actor, targets, Adam) moves them identically."""
-    import dataclasses
-
-    from s3jax.networks import stack_twin_params
-
-    stacked = dataclasses.replace(NETS, stacked_critic=True)
-    state = INIT(jax.random.PRNGKey(0))
-    params = state.critic_params
-    batch = _batch(jax.random.PRNGKey(1))
-    q = NETS.q(params, batch.obs, batch.action)
-    _close(stacked.q(stack_twin_params(params), batch.obs, batch.action), q, rtol=1e-6)
-    assert not np.allclose(q[0], q[1])  # the two networks differ
-
-    def as_stacked(s):  # Adam's moments are laid out like the parameters
-        convert = lambda t: stack_twin_params(t) if isinstance(t, dict) else t  # noqa: E731
-        opt = jax.tree.map(convert, s.critic_opt_state, is_leaf=lambda t: isinstance(t, dict))
-        return s.replace(critic_params=stack_twin_params(s.critic_params),
-                         target_critic_params=stack_twin_params(s.target_critic_params),
-                         critic_opt_state=opt)
-
-    hp = TD3Hyper.default()
-    key = jax.random.PRNGKey(2)
-    twin_next, twin_m = UPDATE(NETS, state, batch, key, hp, True, None)
-    stacked_next, stacked_m = UPDATE(stacked, as_stacked(state), batch, key, hp, True, None)
-    _close(stacked_next, as_stacked(twin_next), rtol=1e-5, atol=1e-6)
-    _close(stacked_m, twin_m, rtol=1e-5, atol=1e-6)
-    fresh = jax.jit(stacked.init)(jax.random.PRNGKey(3)).critic_params["params"]["q"]
-    assert fresh["Dense_0"]["kernel"].shape == (2, 5, 16)  # obs 3 + action 2 in, 16 out
-    assert not np.allclose(fresh["Dense_0"]["kernel"][0], fresh["Dense_0"]["kernel"][1])
