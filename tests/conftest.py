@@ -22,16 +22,18 @@ if _FLAGS not in os.environ.get("XLA_FLAGS", ""):
 
 
 # Seconds each module took in the suite (2-core development CPU, 2026-12-17, `make test`
-# with `--durations=0`; test_train.py and test_gpu_rows.py as estimated after their
-# longest tests were shortened that day). Only their order matters: `make test` runs
+# with `--durations=0`; test_train.py, test_gpu_rows.py and test_train_ant.py as estimated
+# after their longest tests were shortened that day, test_profile_updates.py from its
+# 70 s alone on a slower 2-core machine). Only their order matters: `make test` runs
 # modules whole on 2 workers (`--dist loadfile`, `--no-loadscope-reorder`), heaviest
 # first, so no long module starts last while the other worker idles (xdist's own order,
 # by number of tests, put the one-test Ant training module last); modules not listed
 # follow in file order.
 MODULE_SECONDS = {
     "test_envs.py": 210, "test_train.py": 150, "test_checkpoint.py": 174,
-    "test_train_ant.py": 135, "test_figures.py": 99, "test_td3.py": 58,
-    "test_coarse_dynamics.py": 43, "test_gpu_rows.py": 30, "test_sweep.py": 29,
+    "test_train_ant.py": 100, "test_figures.py": 99, "test_td3.py": 58,
+    "test_coarse_dynamics.py": 43, "test_profile_updates.py": 40, "test_gpu_rows.py": 30,
+    "test_sweep.py": 29,
 }
 
 

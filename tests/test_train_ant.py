@@ -11,7 +11,7 @@ from s3jax.config import TrainConfig, algorithm_hyper, stack_hypers
 from s3jax.train import make_train
 
 TINY_ANT = dict(
-    total_env_steps=3 * 500 * 2, num_envs=2, hidden=(16, 16), batch_size=16,
+    total_env_steps=2 * 500 * 2, num_envs=2, hidden=(16, 16), batch_size=16,
     worker_buffer_size=2048, manager_buffer_size=256, learning_starts=200, mdn_hidden=(8,),
     mdn_components=2, cvar_samples=4, adjacency_every=1000, adjacency_train_steps=2,
     adjacency_batch=8, worker_updates_per_step=0.01, manager_updates_per_step=0.5,
@@ -30,8 +30,8 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     state = trainer.init_population(jnp.stack([jax.random.PRNGKey(i) for i in range(3)]), hypers)
     for epoch in range(trainer.num_epochs):
         state, metrics = trainer.epoch_population(state, hypers, epoch)
-    assert trainer.epoch_population._cache_size() == 1  # epochs 2 and 3 reused the program
-    np.testing.assert_array_equal(metrics["env_steps"], 3 * 500 * 2)
+    assert trainer.epoch_population._cache_size() == 1  # epoch 2 reused the program
+    np.testing.assert_array_equal(metrics["env_steps"], 2 * 500 * 2)
     assert np.all(metrics["learning"] == 1)
     assert np.all(metrics["health/params_finite"] == 1)
     for key in ("worker/critic_loss", "manager/critic_loss", "mdn/nll", "s3/dispersion"):
