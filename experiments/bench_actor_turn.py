@@ -11,11 +11,17 @@ the two rows come from the same card. On an H100 (2026-12-15) they took the same
 """
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
+if __package__ in (None, ""):  # run as a file: import this checkout's packages
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from experiments.profile_updates import best_of
 from s3jax.config import TrainConfig
 from s3jax.td3 import TD3Batch, TD3Hyper, td3_update
 from s3jax.train import make_train
@@ -59,15 +65,7 @@ def main() -> None:
     print("| update_actor | compile + first call s | s per call | us per gradient step |")
     print("|---|---|---|---|", flush=True)
     for static in (False, True):
-        fn = program(static)
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(states, keys))
-        first = time.perf_counter() - t0
-        best = float("inf")
-        for _ in range(a.repeats):
-            t0 = time.perf_counter()
-            jax.block_until_ready(fn(states, keys))
-            best = min(best, time.perf_counter() - t0)
+        first, best = best_of(program(static), (states, keys), a.repeats)
         label = "static True (no cond)" if static else "traced (i % 1) == 0 (cond)"
         print(f"| {label} | {first:.1f} | {best:.3f} | {best / a.steps * 1e6:.0f} |", flush=True)
 

@@ -122,7 +122,7 @@ def kernel_family(name: str) -> str:
 
 
 def parse_variants(text: str) -> list[dict]:
-    """``"update_unroll=4;stacked_critic=true,update_unroll=4"`` -> a list of field dicts
+    """``"update_unroll=4;worker_batch_size=1280,update_unroll=4"`` -> a list of field dicts
     (YAML values; an empty entry is the sweep's config unchanged)."""
     variants = []
     for entry in text.split(";"):
