@@ -2,8 +2,9 @@
 the heaviest test modules are scheduled first (MODULE_SECONDS, below).
 
 Most of this suite's time is XLA compiling small programs that then run for a second
-or two, so a cheaper compile buys more than faster code would. The flags change how
-XLA:CPU optimises machine code, not which operations a program runs. They are set
+or two, so a cheaper compile buys more than faster code would; the few programs that
+run for thousands of steps ask for the optimisations back (``OPTIMISED``). The flags
+change how XLA:CPU optimises machine code, not which operations a program runs. They are set
 before JAX starts its backend and are inherited by the subprocesses some tests launch,
 so runs a test compares (a resumed run and its uninterrupted twin, a cached program and its
 first compile) are built the same way. Measured on the 2-core development CPU,
@@ -19,6 +20,12 @@ _FLAGS = "--xla_backend_optimization_level=0 --xla_llvm_disable_expensive_passes
 
 if _FLAGS not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = f"{_FLAGS} {os.environ.get('XLA_FLAGS', '')}".strip()
+
+# XLA's default optimisations, for the few programs a test runs for thousands of steps
+# (``jax.jit(f, compiler_options=OPTIMISED)`` overrides the flags above for that program
+# alone). An MJX AntPush step on 4 envs: 55 ms unoptimised against 7 ms, for 26 s of
+# compile against 20 s (2-core development CPU, 2026-12-17).
+OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
 
 
 # Seconds each module took in the suite (2-core development CPU, 2026-12-17, `make test`

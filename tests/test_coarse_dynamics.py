@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import OPTIMISED  # tests/ is on sys.path (pytest's default import mode)
 
 from s3jax import coarse_dynamics as cd
 
@@ -290,7 +291,7 @@ def test_mdn_fit_bimodal():
     x, y = _bimodal_data(jax.random.PRNGKey(20), 2048)
     xt = jnp.array([[0.5, 0.5, 0.0], [-0.5, -0.5, 0.3], [0.0, 0.8, -0.7]])
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=OPTIMISED)  # 600 steps: optimise them
     def train(state):
         def body(s, _):
             return cd.mdn_update(mdn, s, x, y, jnp.float32(3e-3))

@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from conftest import OPTIMISED  # tests/ is on sys.path (pytest's default import mode)
 from mujoco import mjx
 
 import envs_mjx
@@ -24,12 +25,13 @@ MJX_C_TOL_BLOCK = 2.5e-2  # block qpos: 2 geom margins (0.02)
 
 
 class Compiled:
-    """An env with its jitted vmapped reset and step (compiled once per module)."""
+    """An env with its jitted vmapped reset and step (compiled once per module), built
+    with XLA's optimisations: the dragged-ant tests run 1,200 steps of it."""
 
     def __init__(self, name: str):
         self.env = envs_mjx.make(name)
-        self.reset = jax.jit(jax.vmap(self.env.reset))
-        self.step = jax.jit(jax.vmap(self.env.step))
+        self.reset = jax.jit(jax.vmap(self.env.reset), compiler_options=OPTIMISED)
+        self.step = jax.jit(jax.vmap(self.env.step), compiler_options=OPTIMISED)
 
 
 @pytest.fixture(scope="module", params=ANTS)
