@@ -226,7 +226,7 @@ def test_matmul_precision_reaches_every_physics_dot_and_only_them():
 
     default, highest = (envs_mjx.make("antmaze", matmul_precision=p) for p in ("default", "highest"))
     assert default.xml == highest.xml
-    state = default.reset(jax.random.PRNGKey(0))
+    state = jax.eval_shape(default.reset, jax.random.PRNGKey(0))  # traced, never run
     action = jnp.zeros(default.action_size)
     n_step, highest_default = dots(default, default.step, state, action)
     n_step_h, highest_step = dots(highest, highest.step, state, action)
