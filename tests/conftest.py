@@ -1,15 +1,15 @@
 """Suite-wide: XLA's CPU backend compiles without its expensive LLVM optimisations, and
 the heaviest test modules are scheduled first (MODULE_SECONDS, below).
 
-Most of this suite's time is XLA compiling small programs that then run for a second
-or two, so a cheaper compile buys more than faster code would; the few programs that
-run for thousands of steps ask for the optimisations back (``OPTIMISED``). The flags
-change how XLA:CPU optimises machine code, not which operations a program runs. They are set
+Most of this suite's time is XLA compiling small programs that then run for a second or
+two, so a cheaper compile buys more than faster code would; the few programs that run
+for thousands of steps ask for the optimisations back (``OPTIMISED``). The flags change
+how XLA:CPU optimises machine code, not which operations a program runs. They are set
 before JAX starts its backend and are inherited by the subprocesses some tests launch,
-so runs a test compares (a resumed run and its uninterrupted twin, a cached program and its
-first compile) are built the same way. Measured on the 2-core development CPU,
-2026-12-16: the whole suite 7:45 against 8:33-8:51 without (13 min of CPU time
-against 16). An ``XLA_FLAGS`` already in the environment is kept, after these.
+so runs a test compares (a resumed run and its uninterrupted twin, a cached program and
+its first compile) are built the same way. Measured on the 2-core development CPU,
+2026-12-16: the whole suite 7:45 against 8:33-8:51 without (13 min of CPU time against
+16). An ``XLA_FLAGS`` already in the environment is kept, after these.
 """
 
 from __future__ import annotations

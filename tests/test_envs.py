@@ -25,12 +25,12 @@ MJX_C_TOL_BLOCK = 2.5e-2  # block qpos: 2 geom margins (0.02)
 
 
 class Compiled:
-    """An env with its jitted vmapped reset and step (compiled once per module), built
-    with XLA's optimisations: the dragged-ant tests run 1,200 steps of it."""
+    """An env with its jitted vmapped reset and step (compiled once per module), the
+    step with XLA's optimisations: the dragged-ant tests run 1,200 steps of it."""
 
     def __init__(self, name: str):
         self.env = envs_mjx.make(name)
-        self.reset = jax.jit(jax.vmap(self.env.reset), compiler_options=OPTIMISED)
+        self.reset = jax.jit(jax.vmap(self.env.reset))
         self.step = jax.jit(jax.vmap(self.env.step), compiler_options=OPTIMISED)
 
 
