@@ -56,8 +56,8 @@ render: install  ## top-down picture of a task layout
 figures: install  ## paper figures from a run directory: make figures RUN=runs/<name>
 	$(PY) experiments/figures.py $(RUN)
 
-table: install  ## Table 1 and its provenance as markdown: make table RUNS="runs/a runs/b"
-	$(PY) experiments/table1.py $(RUNS)
+table: install  ## Table 1 and its provenance as markdown: make table RUNS="runs/a runs/b" [ARGS=--merge]
+	$(PY) experiments/table1.py $(RUNS) $(ARGS)
 
 clean:
 	rm -rf runs .pytest_cache .ruff_cache

@@ -2,12 +2,16 @@
 
     python experiments/table1.py runs/antmaze-table1 runs/antpush-table1 [--out table1.md]
     python experiments/table1.py runs/antmaze-fast5m --failures
+    python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
 provenance row (card, date, compile, epoch and evaluation times, env steps/s) from its
-``summary.json``: the layout of ``docs/results.md``. ``--failures`` adds, per run and
-algorithm, how the failed episodes of its last evaluation record fail.
+``summary.json``: the layout of ``docs/results.md``. ``--merge`` makes one row of a
+task's runs that split one population by algorithm (the same config and physics,
+evaluated last at the same env steps), e.g. a row run one algorithm per device session.
+``--failures`` adds, per run and algorithm, how the failed episodes of its last
+evaluation record fail.
 """
 
 from __future__ import annotations
@@ -26,12 +30,15 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--failures", action="store_true",
                         help="also how each run's failed evaluation episodes fail, from its "
                              "last evaluation record")
+    parser.add_argument("--merge", action="store_true",
+                        help="one row per task from runs that split its population by "
+                             "algorithm (same config, physics and last evaluated step)")
     args = parser.parse_args(argv)
     for run in args.runs:
         if not (run / "config.json").exists():
             parser.error(f"{run} is not a run directory (no config.json)")
     try:
-        text = (f"{tables.table1(args.runs)}\nProvenance:\n\n{tables.provenance(args.runs)}")
+        text = (f"{tables.table1(args.runs, merge=args.merge)}\nProvenance:\n\n{tables.provenance(args.runs)}")
         if args.failures:
             text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs)}"
     except (ValueError, FileNotFoundError) as e:

@@ -61,17 +61,18 @@ def recorded_env_overrides(record: dict) -> tuple[tuple[str, Any], ...]:
     return env_overrides_from(record["config"]["env_overrides"])
 
 
-def _field_diffs(saved: dict, now: dict, skip: tuple[str, ...] = (), prefix: str = "") -> list[str]:
+def field_diffs(a: dict, b: dict, skip: tuple[str, ...] = (), prefix: str = "",
+                names: tuple[str, str] = ("saved", "now")) -> list[str]:
     """One line per field whose value differs between two records' dicts."""
-    return [f"{prefix}{k}: saved {saved.get(k)!r} vs now {now.get(k)!r}"
-            for k in sorted(set(saved) | set(now))
-            if k not in skip and saved.get(k) != now.get(k)]
+    return [f"{prefix}{k}: {names[0]} {a.get(k)!r} vs {names[1]} {b.get(k)!r}"
+            for k in sorted(set(a) | set(b))
+            if k not in skip and a.get(k) != b.get(k)]
 
 
 def check_compatible(saved: dict, current: dict) -> None:
     """Refuse to resume a run with a different structure or population."""
     a, b = _jsonable(saved), _jsonable(current)
-    diffs = _field_diffs(a["config"], b["config"], skip=RESUMABLE_FIELDS)
+    diffs = field_diffs(a["config"], b["config"], skip=RESUMABLE_FIELDS)
     if a["hypers"] != b["hypers"]:
         diffs.append("population hyperparameters differ")
     if a["labels"] != b["labels"]:
@@ -80,7 +81,7 @@ def check_compatible(saved: dict, current: dict) -> None:
         if key in a and key in b and a[key] != b[key]:
             diffs.append(f"{key}: saved {a[key]!r} vs now {b[key]!r}")
     if "env_config" in a and "env_config" in b:  # the physics, defaults included
-        diffs += _field_diffs(a["env_config"], b["env_config"], prefix="env_config.")
+        diffs += field_diffs(a["env_config"], b["env_config"], prefix="env_config.")
     if diffs:
         raise ValueError(
             "checkpoint was written by a different configuration; refusing to resume:\n  "

@@ -411,6 +411,64 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
     assert _cells(tables.provenance([resumed]).splitlines()[2])[7] == "55 / 17; 60"
 
 
+def _one_algorithm(src: Path, dst: Path, algo: str, drop_epoch: int | None = None) -> Path:
+    """A copy of the run holding only ``algo``'s members, renumbered, as a program of
+    that algorithm alone writes it; ``drop_epoch`` leaves that epoch's rows out."""
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
+    record = json.loads((dst / "config.json").read_text())
+    keep = [i for i, label in enumerate(record["labels"]) if label.split("-")[0] == algo]
+    record["labels"] = [record["labels"][i] for i in keep]
+    record["hypers"] = [record["hypers"][i] for i in keep]
+    (dst / "config.json").write_text(json.dumps(record))
+    rows = [r for r in _csv_rows(dst) if int(r["member"]) in keep and int(r["epoch"]) != drop_epoch]
+    for r in rows:
+        r["member"] = str(keep.index(int(r["member"])))
+    with open(dst / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return dst
+
+
+def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path):
+    from s3jax import tables
+
+    last = EPOCHS - 1
+    chosen = {(last, "s3-s0"): (0.1, 0.0), (last, "s3-s1"): (0.3, 0.2),
+              (last, "hrac-s0"): (0.5, 0.5), (last, "hrac-s1"): (0.9, 0.7)}
+    whole = _rewrite_success(run_dir, tmp_path / "whole", chosen, env="antmaze")
+    s3 = _one_algorithm(whole, tmp_path / "s3", "s3")
+    hrac = _one_algorithm(whole, tmp_path / "hrac", "hrac")
+    assert _cells(tables.table1([s3]).splitlines()[0])[3:5] == ["S3", "paper S3"]
+    # unmerged, each program is its own row pair; merged, they are the whole run's
+    assert len(tables.table1([s3, hrac]).splitlines()) == 6
+    assert tables.table1([s3, hrac], merge=True) == tables.table1([whole])
+    assert tables.table1([hrac, s3], merge=True) == tables.table1([whole])
+    assert len(tables.provenance([s3, hrac]).splitlines()) == 4  # a row per program
+    # what is not one population split by algorithm is refused, saying why
+    with pytest.raises(ValueError, match=r"'s3'\] in both"):
+        tables.table1([s3, s3], merge=True)
+    other = _one_algorithm(whole, tmp_path / "wider", "hrac")
+    record = json.loads((other / "config.json").read_text())
+    record["config"]["num_envs"] += 1
+    record["config"]["total_env_steps"] *= 2  # a longer budget alone would be fine
+    (other / "config.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"num_envs: s3 8 vs wider 9") as err:
+        tables.table1([s3, other], merge=True)
+    assert "total_env_steps" not in str(err.value)
+    physics = {}
+    for name, ls in (("ls4", 4), ("ls10", 10)):  # as recorded by a run: its env's fields
+        physics[name] = _one_algorithm(whole, tmp_path / name, "s3" if ls == 4 else "hrac")
+        record = json.loads((physics[name] / "config.json").read_text())
+        record["env_config"] = {"ls_iterations": ls, "iterations": 10}
+        (physics[name] / "config.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"env_config.ls_iterations: ls4 4 vs ls10 10"):
+        tables.table1([physics["ls4"], physics["ls10"]], merge=True)
+    shorter = _one_algorithm(whole, tmp_path / "shorter", "hrac", drop_epoch=last)
+    with pytest.raises(ValueError, match="last evaluation at"):
+        tables.table1([s3, shorter], merge=True)
+
+
 def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, capsys):
     sys.path.insert(0, str(ROOT / "experiments"))
     try:
@@ -422,6 +480,9 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     assert "Failed evaluation episodes:" not in text
     with_failures = cli.main([str(run_dir), "--failures"])
     assert with_failures.startswith(text) and "Failed evaluation episodes:" in with_failures
+    with pytest.raises(SystemExit):
+        cli.main([str(run_dir), str(run_dir), "--merge"])  # S3 and HRAC in both
+    assert "in both" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main([str(tmp_path)])  # no config.json
     assert "not a run directory" in capsys.readouterr().err
