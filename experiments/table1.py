@@ -38,7 +38,8 @@ def main(argv: list[str] | None = None) -> str:
         if not (run / "config.json").exists():
             parser.error(f"{run} is not a run directory (no config.json)")
     try:
-        text = (f"{tables.table1(args.runs, merge=args.merge)}\nProvenance:\n\n{tables.provenance(args.runs)}")
+        text = (f"{tables.table1(args.runs, merge=args.merge)}\nProvenance:\n\n"
+                f"{tables.provenance(args.runs)}")
         if args.failures:
             text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs)}"
     except (ValueError, FileNotFoundError) as e:

@@ -69,10 +69,20 @@ def field_diffs(a: dict, b: dict, skip: tuple[str, ...] = (), prefix: str = "",
             if k not in skip and a.get(k) != b.get(k)]
 
 
+def setting_diffs(a: dict, b: dict, skip: tuple[str, ...] = (),
+                  names: tuple[str, str] = ("saved", "now")) -> list[str]:
+    """How two run records' settings differ: their TrainConfig fields (less ``skip``) and,
+    where both recorded it, the physics of their env config, defaults included."""
+    diffs = field_diffs(a["config"], b["config"], skip=skip, names=names)
+    if "env_config" in a and "env_config" in b:
+        diffs += field_diffs(a["env_config"], b["env_config"], prefix="env_config.", names=names)
+    return diffs
+
+
 def check_compatible(saved: dict, current: dict) -> None:
     """Refuse to resume a run with a different structure or population."""
     a, b = _jsonable(saved), _jsonable(current)
-    diffs = field_diffs(a["config"], b["config"], skip=RESUMABLE_FIELDS)
+    diffs = setting_diffs(a, b, skip=RESUMABLE_FIELDS)
     if a["hypers"] != b["hypers"]:
         diffs.append("population hyperparameters differ")
     if a["labels"] != b["labels"]:
@@ -80,8 +90,6 @@ def check_compatible(saved: dict, current: dict) -> None:
     for key in ("seeds", "save_buffers"):  # absent in records of older runs
         if key in a and key in b and a[key] != b[key]:
             diffs.append(f"{key}: saved {a[key]!r} vs now {b[key]!r}")
-    if "env_config" in a and "env_config" in b:  # the physics, defaults included
-        diffs += field_diffs(a["env_config"], b["env_config"], prefix="env_config.")
     if diffs:
         raise ValueError(
             "checkpoint was written by a different configuration; refusing to resume:\n  "

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from s3jax.checkpoint import field_diffs, recorded_env_overrides
+from s3jax.checkpoint import recorded_env_overrides, setting_diffs
 from s3jax.figures import (
     algorithm_of,
     eval_record_epochs,
@@ -101,10 +101,7 @@ def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dic
             continue
         base_dir, base = first[e["env"]]
         record, names = read_config(run_dir), (base_dir.name, run_dir.name)
-        diffs = field_diffs(base["config"], record["config"], skip=MERGE_FREE_FIELDS, names=names)
-        if "env_config" in base and "env_config" in record:
-            diffs += field_diffs(base["env_config"], record["env_config"], prefix="env_config.",
-                                 names=names)
+        diffs = setting_diffs(base, record, skip=MERGE_FREE_FIELDS, names=names)
         if e["env_steps"] != merged[e["env"]]["env_steps"]:
             diffs.append(f"last evaluation at {merged[e['env']]['env_steps']:,} vs "
                          f"{e['env_steps']:,} env steps")
