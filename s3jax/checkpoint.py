@@ -82,9 +82,17 @@ def setting_diffs(a: dict, b: dict, skip: tuple[str, ...] = (),
 def check_compatible(saved: dict, current: dict) -> None:
     """Refuse to resume a run with a different structure or population."""
     a, b = _jsonable(saved), _jsonable(current)
+    # A field added since the run was saved compares at its default (old runs resume).
+    defaults = _jsonable(dataclasses.asdict(TrainConfig()))
+    a["config"] = {**defaults, **a["config"]}
     diffs = setting_diffs(a, b, skip=RESUMABLE_FIELDS)
-    if a["hypers"] != b["hypers"]:
-        diffs.append("population hyperparameters differ")
+    # Through Hyper, so a field added since the run was saved compares at its default.
+    ha, hb = ([_jsonable(dataclasses.asdict(Hyper(**h))) for h in r["hypers"]] for r in (a, b))
+    if len(ha) != len(hb):
+        diffs.append(f"population size: saved {len(ha)} vs now {len(hb)}")
+    else:
+        for i, (x, y) in enumerate(zip(ha, hb, strict=True)):
+            diffs += field_diffs(x, y, prefix=f"hyper[{i}].")
     if a["labels"] != b["labels"]:
         diffs.append(f"members: saved {a['labels']} vs now {b['labels']}")
     for key in ("seeds", "save_buffers"):  # absent in records of older runs

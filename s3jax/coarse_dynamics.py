@@ -38,7 +38,7 @@ import optax
 Array = jax.Array
 
 # --------------------------------------------------------------------------------------
-# Dispersion names
+# Names of the choices (dispersion, shaping, MDN target, beta schedule)
 # --------------------------------------------------------------------------------------
 
 DISPERSIONS: tuple[str, ...] = ("trace", "logdet", "max_eig", "miss_sq", "cvar")
@@ -51,16 +51,48 @@ DISPERSIONS: tuple[str, ...] = ("trace", "logdet", "max_eig", "miss_sq", "cvar")
 - ``cvar``: CVaR_alpha of the miss-distance ||X - g|| (mean of its worst alpha fraction).
 """
 
+SHAPINGS: tuple[str, ...] = ("pbrs", "penalty")
+"""How the potential enters the manager reward (:func:`shaped_reward`).
+
+- ``pbrs``: potential-based shaping r~ = r_ext + gamma Phi_t - Phi_{t-c} (the paper, SPEC 4).
+- ``penalty``: r~ = r_ext + Phi_t = r_ext - beta Psi(s_{t-c}, g_{t-c}), a plain dispersion
+  penalty on the subgoal just executed. Not policy-invariant; an option of this project
+  (see ``docs/results.md``, "Why S3 tracks HRAC").
+"""
+
+MDN_TARGETS: tuple[str, ...] = ("goal", "state")
+"""What the MDN predicts (``TrainConfig.mdn_target``, static: it sets the output size D).
+
+- ``goal``: the displacement of the goal dimensions s_{t+c}[:gd] - s_t[:gd] (SPEC 4's
+  default; the space the subgoal lives in).
+- ``state``: the displacement of the whole observation s_{t+c} - s_t (SPEC 4: "the full
+  state is an option"). ``trace``, ``logdet`` and ``max_eig`` then measure the whole
+  state's spread (joint angles and velocities included, in their own units); the
+  miss-based ``miss_sq`` and ``cvar`` compare the goal dimensions with the subgoal.
+"""
+
 BETA_SCHEDULES: tuple[str, ...] = ("constant", "linear")
 """Schedules for the intrinsic weight beta_t accepted by :func:`beta_schedule`."""
 
 SCALE_FLOOR: float = 1e-3
-"""Lower bound added to the softplus of the Cholesky diagonal: every component's
-covariance is then SPD with eigenvalues >= SCALE_FLOOR**2, so log-likelihoods and
-log-determinants stay finite."""
+"""Lower bound added to the softplus of the Cholesky diagonal. Every component's
+covariance L L^T is then SPD with det >= SCALE_FLOOR**(2D), so component
+log-likelihoods stay finite. It bounds the determinant only, not each eigenvalue: an
+off-diagonal L entry can still make one eigenvalue smaller than SCALE_FLOOR**2."""
 
 DEFAULT_CVAR_ALPHA: float = 0.1
 DEFAULT_CVAR_SAMPLES: int = 64
+
+
+def shaping_index(name: str) -> int:
+    """Position of shaping ``name`` in :data:`SHAPINGS` (the traced ``Hyper.shaping``).
+
+    Raises:
+        ValueError: if ``name`` is not one of :data:`SHAPINGS`.
+    """
+    if name not in SHAPINGS:
+        raise ValueError(f"unknown shaping {name!r}; valid ones are {', '.join(SHAPINGS)}")
+    return SHAPINGS.index(name)
 
 
 def dispersion_index(name: str) -> int:
@@ -155,17 +187,29 @@ def mdn_input(obs: Array, subgoal: Array) -> Array:
     return jnp.concatenate([obs, subgoal], axis=-1)
 
 
-def mdn_target(obs_t: Array, obs_tc: Array, goal_dims: int) -> Array:
-    """MDN regression target: the macro-step displacement s_{t+c}[:gd] - s_t[:gd] (SPEC 4).
+def mdn_target(obs_t: Array, obs_tc: Array, dims: int) -> Array:
+    """MDN regression target: the macro-step displacement s_{t+c}[:dims] - s_t[:dims].
 
     Args:
         obs_t: ``[..., obs_dim]`` state when the subgoal was issued.
         obs_tc: ``[..., obs_dim]`` state c steps later.
-        goal_dims: number of leading goal (position) dimensions.
+        dims: leading dimensions predicted: the goal dimensions (SPEC 4's default) or
+            ``obs_dim`` (the full state; see :data:`MDN_TARGETS`).
     Returns:
-        ``[..., goal_dims]``.
+        ``[..., dims]``.
     """
-    return obs_tc[..., :goal_dims] - obs_t[..., :goal_dims]
+    return obs_tc[..., :dims] - obs_t[..., :dims]
+
+
+def marginal(params: MixtureParams, dims: int) -> MixtureParams:
+    """The mixture's marginal over its first ``dims`` dimensions (exact).
+
+    Each Gaussian component's marginal keeps the mean's and the Cholesky factor's leading
+    block: Sigma[:d, :d] = L[:d, :d] L[:d, :d]^T because L is lower triangular. The
+    weights are unchanged. Used to read goal-space moments off a full-state MDN.
+    """
+    return MixtureParams(params.logits, params.means[..., :dims],
+                         params.scale_tril[..., :dims, :dims])
 
 
 def mixture_distribution(params: MixtureParams) -> distrax.MixtureSameFamily:
@@ -226,9 +270,11 @@ def dispersion_trace(cov: Array) -> Array:
 def dispersion_logdet(cov: Array) -> Array:
     """Generalised variance log det(Sigma) ``[...]`` of the SPD Sigma.
 
-    Computed as the sum of log-eigenvalues, each floored at SCALE_FLOOR**2 (the smallest
-    eigenvalue the MDN can produce), so float32 round-off on a nearly singular Sigma gives
-    a large negative number rather than NaN (as a Cholesky or LU route could).
+    Computed as the sum of log-eigenvalues, each floored at SCALE_FLOOR**2, so float32
+    round-off on a nearly singular Sigma gives a large negative number rather than NaN
+    (as a Cholesky or LU route could). The floor is a numerical guard, not a bound the
+    MDN guarantees (see :data:`SCALE_FLOOR`): for a mixture whose components are strongly
+    correlated it can raise log det slightly above the exact value.
     """
     eig = jnp.linalg.eigvalsh(cov)
     return jnp.sum(jnp.log(jnp.maximum(eig, SCALE_FLOOR**2)), axis=-1)
@@ -381,8 +427,13 @@ def dispersion(
 
 
 def potential(beta: Array | float, psi: Array) -> Array:
-    """Shaping potential Phi = -beta * Psi (low dispersion = high potential)."""
-    return -jnp.asarray(beta) * psi
+    """Shaping potential Phi = -beta * Psi (low dispersion = high potential).
+
+    Exactly 0 where beta == 0 (HIRO, HRAC, S3 before warm-up), whatever Psi is: an
+    untrained or diverged MDN's inf/NaN dispersion must not reach those agents' rewards.
+    """
+    beta = jnp.asarray(beta)
+    return jnp.where(beta > 0, -beta * psi, 0.0)
 
 
 def shaped_reward(
@@ -391,8 +442,9 @@ def shaped_reward(
     potential_prev: Array,
     gamma: Array | float,
     use_gamma: Array | bool | float,
+    shaping: Array | int = 0,
 ) -> Array:
-    """Manager reward with PBRS: r~ = r_ext + (gamma if use_gamma else 1) * Phi_t - Phi_{t-c}.
+    """Manager reward: r~ = r_ext + (gamma if use_gamma else 1) * Phi_t - Phi_{t-c} (PBRS).
 
     Paper indexing (Algorithm 1): at a manager step t (a multiple of c) the transition
     (s_{t-c}, g_{t-c}, r~, s_t) is stored with
@@ -404,9 +456,14 @@ def shaped_reward(
     ``extrinsic`` is the manager's extrinsic reward over steps t-c+1..t. Algorithm 1
     omits gamma (``use_gamma`` off); Ng et al.'s policy-invariance form uses it
     (SPEC 4: a setting). ``use_gamma`` may be a traced bool or 0/1 float.
+
+    ``shaping`` is an index into :data:`SHAPINGS` (may be traced): 0 is the PBRS above;
+    1 (``penalty``) is r_ext + Phi_t, ignoring ``potential_prev`` and ``use_gamma``.
     """
     discount = jnp.where(jnp.asarray(use_gamma).astype(bool), gamma, 1.0)
-    return extrinsic + discount * potential_next - potential_prev
+    pbrs = extrinsic + discount * potential_next - potential_prev
+    return jnp.where(jnp.asarray(shaping) == SHAPINGS.index("penalty"),
+                     extrinsic + potential_next, pbrs)
 
 
 def beta_schedule(
@@ -489,9 +546,11 @@ __all__ = [
     "BETA_SCHEDULES",
     "DISPERSIONS",
     "MDN",
+    "MDN_TARGETS",
     "MDNState",
     "MixtureParams",
     "SCALE_FLOOR",
+    "SHAPINGS",
     "beta_schedule",
     "component_covariances",
     "cvar_upper",
@@ -504,6 +563,7 @@ __all__ = [
     "dispersion_miss_sq",
     "dispersion_trace",
     "init_mdn",
+    "marginal",
     "mdn_input",
     "mdn_nll",
     "mdn_target",
@@ -515,4 +575,5 @@ __all__ = [
     "predictive_moments",
     "select_dispersion",
     "shaped_reward",
+    "shaping_index",
 ]

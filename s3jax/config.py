@@ -24,11 +24,17 @@ from typing import Any
 import jax.numpy as jnp
 from flax import struct
 
-from s3jax.coarse_dynamics import DISPERSIONS, dispersion_index
+from s3jax.coarse_dynamics import (
+    BETA_SCHEDULES,
+    DISPERSIONS,
+    MDN_TARGETS,
+    SHAPINGS,
+    dispersion_index,
+    shaping_index,
+)
 
 ALGORITHMS = ("hiro", "hrac", "s3")
 TIME_LIMITS = ("terminal", "truncation")
-BETA_SCHEDULES = ("constant", "linear")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +64,7 @@ class Hyper:
     beta: float = 0.1
     beta_warmup_steps: float = 0.0
     shaping_gamma: bool = True
+    shaping: str = "pbrs"
     dispersion: str = "trace"
     cvar_alpha: float = 0.1
     mdn_lr: float = 1e-3
@@ -66,6 +73,8 @@ class Hyper:
         """Raise ValueError for values no run can use."""
         if self.dispersion not in DISPERSIONS:
             raise ValueError(f"unknown dispersion {self.dispersion!r}; valid: {DISPERSIONS}")
+        if self.shaping not in SHAPINGS:
+            raise ValueError(f"unknown shaping {self.shaping!r}; valid: {SHAPINGS}")
         for name in ("manager_discount", "worker_discount", "tau"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
@@ -122,19 +131,23 @@ class HyperArrays(struct.PyTreeNode):
     beta: jnp.ndarray
     beta_warmup_steps: jnp.ndarray
     shaping_gamma: jnp.ndarray
+    shaping: jnp.ndarray
     dispersion: jnp.ndarray
     cvar_alpha: jnp.ndarray
     mdn_lr: jnp.ndarray
 
 
 def hyper_arrays(hyper: Hyper) -> HyperArrays:
-    """Convert to traced leaves: floats to float32, the dispersion name to its index."""
+    """Convert to traced leaves: floats to float32, the dispersion and shaping names to
+    their indices."""
     hyper.validate()
     values = {}
     for f in dataclasses.fields(Hyper):
         v = getattr(hyper, f.name)
         if f.name == "dispersion":
             values[f.name] = jnp.asarray(dispersion_index(v), jnp.int32)
+        elif f.name == "shaping":
+            values[f.name] = jnp.asarray(shaping_index(v), jnp.int32)
         else:
             values[f.name] = jnp.asarray(float(v), jnp.float32)
     return HyperArrays(**values)
@@ -204,6 +217,7 @@ class TrainConfig:
     update_unroll: int = 1
     time_limit: str = "terminal"
     mdn_components: int = 4
+    mdn_target: str = "goal"
     mdn_hidden: tuple[int, ...] = (256, 256)
     cvar_samples: int = 64
     adjacency_k: int = 10
@@ -226,6 +240,8 @@ class TrainConfig:
             raise ValueError(
                 f"unknown beta_schedule {self.beta_schedule!r}; valid: {BETA_SCHEDULES}"
             )
+        if self.mdn_target not in MDN_TARGETS:
+            raise ValueError(f"unknown mdn_target {self.mdn_target!r}; valid: {MDN_TARGETS}")
         if self.manager_period < 1:
             raise ValueError(f"manager_period (c) must be >= 1, got {self.manager_period}")
         positive = (

@@ -395,7 +395,8 @@ def landing_data(loaded, key=0) -> dict[str, np.ndarray]:
     traj = eval_rollout(loaded, key)
     e, periods, gd = traj["subgoals"].shape
     obs = traj["subgoal_obs"].reshape(e * periods, -1)
-    mean, cov = cd.predictive_moments(loaded.mdn(obs, traj["subgoals"].reshape(-1, gd)))
+    params = loaded.mdn(obs, traj["subgoals"].reshape(-1, gd))
+    mean, cov = cd.predictive_moments(cd.marginal(params, gd))
     return _landing(traj, loaded.config.manager_period, mean, cov)
 
 

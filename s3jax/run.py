@@ -232,7 +232,7 @@ def make_landing_moments(trainer):
         obs = traj["subgoal_obs"].reshape(e * periods, -1)
         subgoals = traj["subgoals"].reshape(e * periods, gd)
         params = trainer.mdn.apply(ts.agent.mdn.params, cd.mdn_input(obs, subgoals))
-        mean, cov = cd.predictive_moments(params)
+        mean, cov = cd.predictive_moments(cd.marginal(params, gd))
         return {"pred_mean": mean.reshape(e, periods, gd),
                 "pred_cov": cov.reshape(e, periods, gd, gd)}
 

@@ -152,7 +152,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         obs_size=obs_size + gd, action_size=act_size,
         action_scale=(float(env.action_limit),) * act_size, hidden=config.hidden,
     )
-    mdn = cd.MDN(num_components=config.mdn_components, out_dim=gd, hidden=config.mdn_hidden)
+    mdn_dims = gd if config.mdn_target == "goal" else obs_size
+    mdn = cd.MDN(num_components=config.mdn_components, out_dim=mdn_dims,
+                 hidden=config.mdn_hidden)
     low, high = env.world_bounds
     grid = adj.AdjacencyGrid(
         low=tuple(float(x) for x in low[:2]), high=tuple(float(x) for x in high[:2]),
@@ -263,7 +265,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         def one(state, k):
             item: ManagerItem = replay_sample(buffer, k, config.batch_size)
             inputs = cd.mdn_input(item.obs, item.subgoal)
-            targets = cd.mdn_target(item.obs, item.next_obs, gd)
+            targets = cd.mdn_target(item.obs, item.next_obs, mdn_dims)
             return cd.mdn_update(mdn, state, inputs, targets, hyper.mdn_lr)
 
         state, nll = jax.lax.scan(
@@ -360,7 +362,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             )
             phi = cd.potential(beta, psi)
             shaping = cd.shaped_reward(
-                jnp.zeros_like(phi), phi, phi_prev, hyper.manager_discount, hyper.shaping_gamma
+                jnp.zeros_like(phi), phi, phi_prev, hyper.manager_discount, hyper.shaping_gamma,
+                hyper.shaping,
             )
             extrinsic = hyper.manager_reward_scale * r_ext.sum(0)
             manager_tr = ManagerItem(

@@ -346,7 +346,8 @@ def test_kill_during_save_keeps_previous_checkpoint(full, stopped, tmp_path, com
         ({"config": dataclasses.replace(CONFIG, num_envs=4)}, "num_envs: saved 8 vs now 4"),
         ({"config": dataclasses.replace(CONFIG, env="antmaze")},
          "env: saved 'pointmaze' vs now 'antmaze'"),
-        ({"hypers": [HYPERS[0], dataclasses.replace(HYPERS[1], beta=0.5)]}, "hyperparameters"),
+        ({"hypers": [HYPERS[0], dataclasses.replace(HYPERS[1], beta=0.5)]},
+         r"hyper\[1\]\.beta: saved 0\.0 vs now 0\.5"),
         ({"seeds": [0, 2]}, r"seeds: saved \[0, 1\] vs now \[0, 2\]"),
         ({"labels": ["a", "b"]}, "members"),
         ({"save_buffers": False}, "save_buffers"),
@@ -373,6 +374,17 @@ def test_a_speed_setting_may_change_on_resume():
                                           HYPERS, ["a", "b"]))
     del saved["config"]["update_unroll"]  # a run recorded before the field existed
     check_compatible(saved, config_record(CONFIG, HYPERS, ["a", "b"]))
+    # fields added since (at their defaults) do not block an older run's resume
+    del saved["config"]["mdn_target"]
+    for h in saved["hypers"]:
+        del h["shaping"]
+    check_compatible(saved, config_record(CONFIG, HYPERS, ["a", "b"]))
+    with pytest.raises(ValueError, match="mdn_target: saved 'goal' vs now 'state'"):
+        check_compatible(saved, config_record(dataclasses.replace(CONFIG, mdn_target="state"),
+                                              HYPERS, ["a", "b"]))
+    with pytest.raises(ValueError, match=r"hyper\[0\]\.shaping: saved 'pbrs' vs now 'penalty'"):
+        check_compatible(saved, config_record(
+            CONFIG, [dataclasses.replace(HYPERS[0], shaping="penalty"), HYPERS[1]], ["a", "b"]))
     with pytest.raises(ValueError, match="num_envs"):
         check_compatible(saved, config_record(dataclasses.replace(CONFIG, num_envs=4),
                                               HYPERS, ["a", "b"]))

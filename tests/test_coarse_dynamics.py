@@ -253,6 +253,86 @@ def test_pbrs_telescopes():
     assert float(cd.potential(2.0, jnp.float32(3.0))) == -6.0
 
 
+def test_potential_is_exactly_zero_without_beta_whatever_the_dispersion():
+    """HIRO and HRAC (beta = 0) never see an inf or NaN dispersion of an untrained MDN."""
+    psi = jnp.array([jnp.nan, jnp.inf, -jnp.inf, 2.0])
+    np.testing.assert_array_equal(cd.potential(0.0, psi), np.zeros(4))
+    betas = jnp.array([0.0, 0.5])
+    phi = jax.vmap(cd.potential, in_axes=(0, None))(betas, psi)
+    np.testing.assert_array_equal(phi[0], np.zeros(4))
+    assert np.isnan(phi[1, 0]) and phi[1, 1] == -np.inf and phi[1, 3] == -1.0  # S3 surfaces it
+
+
+def _discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """G_k = sum_j gamma^j r_{k+j} over one episode of manager steps (no bootstrap)."""
+    out, g = np.zeros_like(rewards), 0.0
+    for k in range(len(rewards) - 1, -1, -1):
+        g = rewards[k] + gamma * g
+        out[k] = g
+    return out
+
+
+def test_pbrs_return_is_blind_to_the_subgoals_own_dispersion_and_penalty_is_not():
+    """Why S3 (PBRS, SPEC indexing) cannot steer the manager through its critic: with
+    Phi_k the potential of period k's own (s_k, g_k), the return from period k is
+    -Phi_{k-1} + gamma^(K-k) Phi_{K-1}; Phi_k itself cancels (exactly with gamma, up to a
+    factor 1 - gamma without it). The ``penalty`` shaping keeps it with weight 1."""
+    rng = np.random.default_rng(5)
+    steps, gamma, k = 12, 0.99, 4
+    ext = rng.normal(size=steps).astype(np.float32)
+    phi = rng.uniform(-3.0, 0.0, size=steps).astype(np.float32)
+    bumped = phi.copy()
+    bumped[k] -= 1.0  # a more dispersed subgoal at period k
+
+    def prev(p):  # Phi_{k-1}, with Phi_0 = 0 at the episode start
+        return np.concatenate([[0.0], p[:-1]]).astype(np.float32)
+
+    def returns(p, use_gamma, shaping):
+        r = cd.shaped_reward(jnp.asarray(ext), jnp.asarray(p), jnp.asarray(prev(p)), gamma,
+                             use_gamma, cd.shaping_index(shaping))
+        return _discounted_returns(np.asarray(r, np.float64), gamma)
+
+    change = returns(bumped, True, "pbrs") - returns(phi, True, "pbrs")
+    np.testing.assert_allclose(change[k], 0.0, atol=1e-5)  # Q(s_k, g_k) does not see it
+    np.testing.assert_allclose(change[k + 1], 1.0, atol=1e-5)  # the next period's -Phi_k
+    no_gamma = returns(bumped, False, "pbrs") - returns(phi, False, "pbrs")
+    np.testing.assert_allclose(no_gamma[k], -(1 - gamma), atol=1e-5)
+    penalty = returns(bumped, True, "penalty") - returns(phi, True, "penalty")
+    np.testing.assert_allclose(penalty[k], -1.0, atol=1e-5)
+    np.testing.assert_allclose(penalty[k + 1], 0.0, atol=1e-5)
+    # the penalty form is r_ext + Phi_t, whatever use_gamma and Phi_{t-c}
+    r = cd.shaped_reward(jnp.asarray(ext), jnp.asarray(phi), jnp.asarray(prev(phi)), gamma,
+                         False, 1)
+    np.testing.assert_allclose(r, ext + phi, rtol=1e-6)
+    # a traced shaping index under vmap
+    both = jax.vmap(lambda i: cd.shaped_reward(jnp.asarray(ext), jnp.asarray(phi),
+                                               jnp.asarray(prev(phi)), gamma, True, i))(
+        jnp.array([0, 1]))
+    np.testing.assert_allclose(both[1], ext + phi, rtol=1e-6)
+    np.testing.assert_allclose(both[0], ext + gamma * phi - prev(phi), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="unknown shaping"):
+        cd.shaping_index("lookahead")
+
+
+def test_marginal_is_the_leading_block_of_the_mixture_moments():
+    """A full-state MDN's goal-space moments are its marginal's (mdn_target='state')."""
+    rng = np.random.default_rng(6)
+    k, d, gd = 3, 7, 2
+    tril = np.tril(rng.normal(size=(5, k, d, d))).astype(np.float32)
+    tril[..., np.arange(d), np.arange(d)] = np.abs(tril[..., np.arange(d), np.arange(d)]) + 0.1
+    params = cd.MixtureParams(jnp.asarray(rng.normal(size=(5, k)), jnp.float32),
+                              jnp.asarray(rng.normal(size=(5, k, d)), jnp.float32),
+                              jnp.asarray(tril))
+    mean, cov = cd.predictive_moments(params)
+    m_mean, m_cov = cd.predictive_moments(cd.marginal(params, gd))
+    np.testing.assert_allclose(m_mean, mean[..., :gd], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(m_cov, cov[..., :gd, :gd], rtol=1e-5, atol=1e-5)
+    # draws of the full mixture, cut to the leading dims, have the marginal's covariance
+    draws = np.asarray(cd.mixture_sample(jax.random.PRNGKey(0), params, 40000)[..., :gd])
+    sample_cov = np.einsum("nbi,nbj->bij", draws - draws.mean(0), draws - draws.mean(0)) / 40000
+    np.testing.assert_allclose(sample_cov, m_cov, rtol=0.06, atol=0.06)
+
+
 def test_beta_schedule():
     steps = jnp.array([0, 50, 100, 200])
     const = cd.beta_schedule(steps, 0.5, 100)

@@ -148,6 +148,84 @@ def test_three_algorithms_differ_only_by_coefficients(population):
     assert "train/flipped_final" not in history[-1]  # a point mass has no back to land on
 
 
+def test_the_manager_reward_carries_each_periods_potential():
+    """The epoch stores r~_k = 0.1 r_ext + gamma Phi_k - Phi_{k-1} with Phi_k the MDN's
+    dispersion at period k's own (s_k, g_k), Phi_{-1} = 0 at every episode start, and
+    the terminal flag on the last period. Learning is off, so the MDN is the initial
+    one and, from one seed, HRAC's stored reward is the extrinsic part of every member's."""
+    config = dataclasses.replace(TINY, learning_starts=10**9, episodes_per_epoch=2)
+    trainer = make_train(config)
+    beta = 0.5
+    hypers = [algorithm_hyper("hrac"), algorithm_hyper("s3", beta=beta),
+              algorithm_hyper("s3", beta=beta, shaping_gamma=False),
+              algorithm_hyper("s3", beta=beta, shaping="penalty")]
+    stacked = stack_hypers(hypers)
+    state = trainer.init_population(jnp.stack([jax.random.PRNGKey(3)] * 4), stacked)
+    mdn_before = jax.tree.map(np.asarray, state.agent.mdn.params)
+    state, metrics = trainer.epoch_population(state, stacked, 0)
+    assert np.all(np.asarray(metrics["learning"]) == 0)
+    periods, n = trainer.env.episode_length // config.manager_period, config.num_envs
+    rows = 2 * periods * n
+    data = jax.tree.map(lambda x: np.asarray(x[:, :rows]), state.manager_buffer.data)
+    np.testing.assert_array_equal(data.obs[0], data.obs[3])  # same trajectories
+
+    params = jax.tree.map(lambda x: x[1], mdn_before)
+    from s3jax import coarse_dynamics as cd
+    psi = cd.dispersion_trace(cd.predictive_moments(
+        trainer.mdn.apply(params, cd.mdn_input(data.obs[1], data.subgoal[1])))[1])
+    phi = (-beta * np.asarray(psi)).reshape(2, periods, n)
+    phi_prev = np.concatenate([np.zeros((2, 1, n)), phi[:, :-1]], axis=1)
+    extrinsic = data.reward[0].reshape(2, periods, n)
+    gamma = hypers[1].manager_discount
+    expected = {1: extrinsic + gamma * phi - phi_prev, 2: extrinsic + phi - phi_prev,
+                3: extrinsic + phi}
+    for member, want in expected.items():
+        np.testing.assert_allclose(data.reward[member].reshape(2, periods, n), want,
+                                   rtol=1e-4, atol=1e-5, err_msg=hypers[member].shaping)
+    terminal = data.terminal[1].reshape(2, periods, n)
+    np.testing.assert_array_equal(terminal[:, -1], 1.0)
+    np.testing.assert_array_equal(terminal[:, :-1], 0.0)
+
+
+def test_a_full_state_mdn_learns_the_whole_displacement():
+    """``mdn_target='state'``: the trainer's MDN predicts s_{t+c} - s_t in every dimension
+    (SPEC 4's option), fitted from the manager buffer by the trainer's own update, here
+    a fixed shift plus N(0, 0.2^2) noise in each dimension."""
+    config = dataclasses.replace(TINY, mdn_target="state", mdn_hidden=(32,), mdn_components=1,
+                                 mdn_updates_per_step=40.0)
+    trainer = make_train(config)
+    hyper = algorithm_hyper("s3")
+    from s3jax.config import hyper_arrays
+    from s3jax.replay import replay_add
+    from s3jax.train import ManagerItem
+    ha = hyper_arrays(hyper)
+    ts = jax.jit(trainer.init)(jax.random.PRNGKey(0), ha)
+    obs_size, gd = trainer.env.observation_size, trainer.env.goal_dims
+    rng = np.random.default_rng(0)
+    obs = jnp.asarray(rng.normal(size=(512, obs_size)), jnp.float32)
+    shift = jnp.linspace(-1.0, 1.0, obs_size)
+    items = ManagerItem(
+        obs=obs, goal=jnp.zeros((512, gd)), subgoal=jnp.zeros((512, gd)), reward=jnp.zeros(512),
+        next_obs=obs + shift + 0.2 * jnp.asarray(rng.normal(size=(512, obs_size)), jnp.float32),
+        terminal=jnp.zeros(512),
+        obs_seq=jnp.zeros((512, config.manager_period, obs_size)),
+        action_seq=jnp.zeros((512, config.manager_period, trainer.env.action_size)),
+    )
+    buffer = replay_add(ts.manager_buffer, items)
+    update = jax.jit(trainer.update_mdn)
+    agent = ts.agent
+    for i in range(25):  # 25 x 320 Adam steps
+        agent, nll = update(agent, buffer, jax.random.PRNGKey(i), ha)
+    from s3jax import coarse_dynamics as cd
+    out = trainer.mdn.apply(agent.mdn.params, cd.mdn_input(obs, jnp.zeros((512, gd))))
+    mean, cov = cd.predictive_moments(out)
+    assert mean.shape == (512, obs_size)
+    np.testing.assert_allclose(mean.mean(0), shift, atol=0.05)
+    assert float(np.median(np.abs(np.asarray(mean) - np.asarray(shift)))) < 0.1
+    total_variance = np.asarray(jnp.trace(cov, axis1=-2, axis2=-1))
+    np.testing.assert_allclose(np.median(total_variance), obs_size * 0.2**2, rtol=0.5)
+
+
 def test_evaluation_protocols(population):
     trainer, hypers, state, _, _ = population
     keys = jnp.stack([jax.random.PRNGKey(1)] * 3)
@@ -174,6 +252,7 @@ def test_evaluation_protocols(population):
         ({"update_unroll": 0}, "update_unroll"),
         ({"algo": "ppo"}, "unknown algorithm"),
         ({"time_limit": "sometimes"}, "time_limit"),
+        ({"mdn_target": "velocity"}, "unknown mdn_target"),
     ],
 )
 def test_bad_config_is_rejected_before_compilation(change, message):
@@ -225,6 +304,8 @@ def test_bad_hyper_and_env_are_rejected():
         algorithm_hyper("s3", dispersion="entropy")
     with pytest.raises(ValueError, match="unknown hyperparameter"):
         algorithm_hyper("s3", betta=1.0)
+    with pytest.raises(ValueError, match="unknown shaping"):
+        algorithm_hyper("s3", shaping="lookahead")
     with pytest.raises(ValueError, match="antmaze"):
         make_train(dataclasses.replace(TINY, env="antmaz"))
 
