@@ -12,6 +12,7 @@ import datetime
 import sys
 from pathlib import Path
 
+from s3jax.checkpoint import read_record
 from s3jax.cli import trainer_summary
 from s3jax.config import TrainConfig
 from s3jax.run import run_population
@@ -22,7 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="antmaze")
     p.add_argument("--sweep", required=True, help="YAML file (see s3jax/sweep.py)")
-    p.add_argument("--steps", type=int, default=None, help="env steps per member")
+    p.add_argument("--steps", type=int, default=None,
+                   help="env steps per member (on --resume: default the saved run's)")
     p.add_argument("--name", default=None, help="run directory name under runs/")
     p.add_argument("--resume", action="store_true", help="continue runs/<name>")
     p.add_argument("--checkpoint-every", type=int, default=1, help="epochs between saves")
@@ -48,6 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     root = Path("runs") / (a.name or f"{a.env}-{Path(a.sweep).stem}-{stamp}")
     for pop, need in zip(populations, needs, strict=True):
         run_dir = root / f"c{pop.config.manager_period}" if len(populations) > 1 else root
+        if (a.resume and a.steps is None and pop.config.total_env_steps == base.total_env_steps
+                and (run_dir / "config.json").exists()):
+            # A resumed run keeps its saved length unless --steps (or the sweep file) sets one.
+            saved = read_record(run_dir)["config"]["total_env_steps"]
+            pop = dataclasses.replace(
+                pop, config=dataclasses.replace(pop.config, total_env_steps=saved))
         print(f"{len(pop.labels)} members: {', '.join(pop.labels)}; estimated device memory "
               f"{need['total'] / 2**30:.2f} GiB")
         trainer_summary(pop.config, len(pop.labels), run_dir)

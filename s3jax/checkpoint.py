@@ -154,6 +154,12 @@ class RunCheckpointer:
         )
         if epoch is None:
             raise FileNotFoundError(f"no checkpoint under {mngr.directory}")
+        kept = sorted(mngr.all_steps())
+        if epoch not in kept:
+            raise FileNotFoundError(
+                f"no checkpoint of epoch {epoch} under {mngr.directory}; kept epochs: "
+                f"{', '.join(map(str, kept)) or 'none'}"
+            )
         payload = self._payload(template)
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, payload)
         restored = mngr.restore(epoch, args=ocp.args.StandardRestore(abstract))

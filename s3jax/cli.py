@@ -14,7 +14,7 @@ from pathlib import Path
 
 import tyro
 
-from s3jax.config import ALGORITHMS, Hyper, TrainConfig, algorithm_hyper
+from s3jax.config import ALGORITHMS, Hyper, TrainConfig, algorithm_hyper, env_overrides_from
 
 _TYPES = {float: float | None, bool: bool | None, str: str | None, int: int | None}
 HyperOverrides = dataclasses.make_dataclass(
@@ -37,6 +37,8 @@ class TrainArgs:
     seeds: tuple[int, ...] = (0,)
     name: str | None = None
     """run directory name under runs/ (default: <env>-<algo>-<timestamp>)"""
+    env_override: tuple[str, ...] = ()
+    """env config fields as KEY=VALUE (a YAML value), e.g. ls_iterations=4 (envs_mjx.make)"""
     resume: Path | None = None
     """continue the run in this directory from its last checkpoint"""
     checkpoint_every: int = 1
@@ -48,10 +50,26 @@ class TrainArgs:
     hyper: HyperOverrides = HyperOverrides()  # type: ignore[valid-type]
 
 
+def parse_env_overrides(items: tuple[str, ...]) -> dict:
+    """``("ls_iterations=4", "integrator=rk4")`` -> ``{"ls_iterations": 4, ...}`` (YAML values)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--env-override takes KEY=VALUE, got {item!r}")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
 def build(args: TrainArgs) -> tuple[TrainConfig, list[Hyper], list[int], list[str], Path, bool]:
     if args.algo not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {args.algo!r}; valid: {ALGORITHMS}")
     config = dataclasses.replace(args.config, env=args.env, algo=args.algo)
+    if args.env_override:
+        config = dataclasses.replace(config, env_overrides=env_overrides_from(
+            {**dict(config.env_overrides), **parse_env_overrides(args.env_override)}))
     if args.steps is not None:
         config = dataclasses.replace(config, total_env_steps=args.steps)
     overrides = {k: v for k, v in dataclasses.asdict(args.hyper).items() if v is not None}
@@ -66,20 +84,62 @@ def build(args: TrainArgs) -> tuple[TrainConfig, list[Hyper], list[int], list[st
     return config, [hyper] * len(seeds), seeds, labels, run_dir, resume
 
 
+def resume_settings(args: TrainArgs, asked: TrainConfig
+                    ) -> tuple[TrainConfig, list[Hyper], list[int], list[str], bool]:
+    """What ``--resume RUN`` trains: the saved run, with the settings a resume may change.
+
+    ``asked`` is the configuration the flags describe (:func:`build`). A flag left at its
+    default keeps the saved value. ``--steps`` and the resumable
+    ``--config`` fields (``RESUMABLE_FIELDS``: length, evaluation cadence and size, update
+    unrolling) apply. Any other ``--config`` or ``--hyper`` value that differs from the
+    saved run is refused, before anything compiles. ``--env``, ``--algo`` and ``--seeds``
+    name the run being created, so the saved run's are used (with a warning where given
+    and different). Whether checkpoints hold buffers is the saved run's choice.
+    """
+    from s3jax.checkpoint import RESUMABLE_FIELDS, config_from_record, read_record
+
+    record = read_record(Path(args.resume))
+    saved_config, saved_hypers, labels = config_from_record(record)
+    seeds = [int(s) for s in record.get("seeds", [lab.rsplit("-s", 1)[1] for lab in labels])]
+    default, config, refused = TrainConfig(), saved_config, []
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in ("env", "algo", "total_env_steps"):
+            continue
+        value, saved = getattr(asked, f.name), getattr(saved_config, f.name)
+        if value == getattr(default, f.name) or value == saved:
+            continue
+        if f.name in RESUMABLE_FIELDS:
+            config = dataclasses.replace(config, **{f.name: value})
+        else:
+            refused.append(f"config.{f.name}: saved {saved!r} vs now {value!r}")
+    if args.steps is not None:
+        config = dataclasses.replace(config, total_env_steps=args.steps)
+    for name, value in dataclasses.asdict(args.hyper).items():
+        saved = {getattr(h, name) for h in saved_hypers}
+        if value is not None and saved != {value}:
+            refused.append(f"hyper.{name}: saved {sorted(saved, key=str)} vs now {value!r}")
+    if refused:
+        raise ValueError(f"{args.resume} was trained with other settings; refusing to "
+                         "resume:\n  " + "\n  ".join(refused))
+    defaults = TrainArgs()
+    for name, asked, default_value, saved in (
+        ("env", args.env, defaults.env, saved_config.env),
+        ("algo", args.algo, defaults.algo, saved_config.algo),
+        ("seeds", list(args.seeds), list(defaults.seeds), seeds),
+    ):
+        if asked not in (default_value, saved):
+            print(f"warning: --{name} {asked} ignored: {args.resume} continues with {saved}",
+                  file=sys.stderr)
+    return config, saved_hypers, seeds, labels, bool(record.get("save_buffers", True))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(TrainArgs, args=argv)
     try:
         config, hypers, seeds, labels, run_dir, resume = build(args)
+        save_buffers = args.save_buffers
         if resume:
-            from s3jax.checkpoint import config_from_record, read_record
-
-            saved_config, saved_hypers, saved_labels = config_from_record(read_record(run_dir))
-            # A resumed run continues the saved configuration; only its length may change.
-            config = dataclasses.replace(saved_config, total_env_steps=config.total_env_steps
-                                         if args.steps is not None else
-                                         saved_config.total_env_steps)
-            hypers, labels = saved_hypers, saved_labels
-            seeds = [int(label.rsplit("-s", 1)[1]) for label in labels]
+            config, hypers, seeds, labels, save_buffers = resume_settings(args, config)
         import envs_mjx
 
         config.validate(episode_length=envs_mjx.make(config.env, **dict(config.env_overrides))
@@ -94,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run_population(
             config, hypers, seeds, labels, run_dir=run_dir, resume=resume,
             checkpoint_every=args.checkpoint_every, keep_checkpoints=args.keep_checkpoints,
-            save_buffers=args.save_buffers, time_budget_s=args.time_budget_s,
+            save_buffers=save_buffers, time_budget_s=args.time_budget_s,
         )
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

@@ -211,6 +211,8 @@ class TrainConfig:
     manager_updates_per_step: float = 1.0
     mdn_updates_per_step: float = 1.0
     learning_starts: int = 5_000
+    """env steps (per member) before updates begin; a run resumed without its replay
+    buffers waits as long again after the resume"""
     actor_delay: int = 1
     off_policy_correction: bool = True
     correction_samples: int = 10

@@ -8,12 +8,21 @@ sweep's results stay attributable.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+
+def replace_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temporary file beside it, then a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 class RunLogger:
@@ -68,15 +77,17 @@ class RunLogger:
     def _extend_columns(self, new: list[str]) -> None:
         """Add columns (e.g. evaluation metrics first logged at a later epoch).
 
-        Earlier rows get empty cells there; the file is rewritten once per new column set.
+        Earlier rows get empty cells there; the file is rewritten once per new column set,
+        through a temporary file, so a kill mid-write keeps the old log whole.
         """
         with open(self._csv_path, newline="") as f:
             rows = list(csv.DictReader(f))
         self._fields = [*self._fields, *new]
-        with open(self._csv_path, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=self._fields, restval="")
-            w.writeheader()
-            w.writerows(rows)
+        out = io.StringIO()
+        w = csv.DictWriter(out, fieldnames=self._fields, restval="")
+        w.writeheader()
+        w.writerows(rows)
+        replace_text(self._csv_path, out.getvalue())
 
     def _progress(self, step: int, metrics, steps_per_s: float) -> None:
         if self.quiet:

@@ -30,7 +30,7 @@ from s3jax.checkpoint import (
     write_run_files,
 )
 from s3jax.config import Hyper, TrainConfig, stack_hypers
-from s3jax.logger import RunLogger
+from s3jax.logger import RunLogger, replace_text
 from s3jax.sharding import shard_population
 from s3jax.train import make_train
 
@@ -63,7 +63,14 @@ def _truncate_metrics(path: Path, start_epoch: int) -> None:
         return
     kept = [line for line in lines[1:]
             if line.strip() and int(line.split(",", 1)[0]) < start_epoch]
-    path.write_text("".join(lines[:1] + kept))
+    replace_text(path, "".join(lines[:1] + kept))
+
+
+def evaluation_keys(seeds: list[int], epoch: int) -> jax.Array:
+    """``[P, 2]`` PRNG keys of each member's evaluation after ``epoch``: one stream per seed,
+    so a seed is evaluated alike alone or in any population, at any position."""
+    return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(10_000 + int(s)), epoch)
+                      for s in seeds])
 
 
 def run_population(
@@ -100,6 +107,8 @@ def run_population(
             f"hypers ({len(hypers)}), seeds ({len(seeds)}) and labels ({len(labels)}) "
             "must have one entry per member"
         )
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"member labels must be unique (a repeated seed?), got {labels}")
     for h in hypers:
         h.validate()
     clock = _Clock(time_budget_s)
@@ -134,8 +143,18 @@ def run_population(
             if last is None:
                 ckpt.close()
                 raise FileNotFoundError(f"nothing to resume under {run_dir}/checkpoints")
-            _, state = ckpt.restore(state, last)
             start_epoch = last + 1
+            if start_epoch >= trainer.num_epochs:
+                # Nothing to train: leave summary.json, metrics and record as they are.
+                ckpt.close()
+                if not quiet:
+                    print(f"{run_dir} is complete: {start_epoch} of {trainer.num_epochs} "
+                          f"epochs ({trainer.num_epochs * trainer.steps_per_epoch:,} env steps "
+                          "per member); pass more total_env_steps (--steps) to continue it",
+                          flush=True)
+                _, state = ckpt.restore(state, last)
+                return RunResult(trainer=trainer, state=state, history=[], run_dir=run_dir)
+            _, state = ckpt.restore(state, last)
             # Epochs after the checkpoint (logged, then killed before or during their
             # save) are trained again: drop their rows so metrics.csv has each once.
             _truncate_metrics(run_dir / "metrics.csv", start_epoch)
@@ -150,7 +169,6 @@ def run_population(
                   quiet=quiet, append=resume)
         if run_dir is not None else None
     )
-    eval_key = jax.random.PRNGKey(10_000 + seeds[0])
     landing_moments = make_landing_moments(trainer)
     history: list[dict] = []
     num_epochs = trainer.num_epochs
@@ -159,19 +177,22 @@ def run_population(
     epoch = start_epoch - 1
 
     def eval_keys(at_epoch: int) -> jax.Array:
-        return jax.random.split(jax.random.fold_in(eval_key, at_epoch), len(seeds))
+        return evaluation_keys(seeds, at_epoch)
 
     # Compile both programs before the first epoch, timed on their own: a jit call
     # reuses the executable, so every epoch's and evaluation's wall time below is run
     # time only (on GPU a scan's dispatch is not asynchronous, so dispatch and device
     # wait cannot be told apart after the fact).
+    # Resumed without buffers, the run refills them: updates wait for learning_starts
+    # again (the extra argument, only then, so other runs share one compiled program).
+    refill = (trainer.steps_per_epoch * start_epoch,) if resume and not save_buffers else ()
     clock.compile_ahead({
-        "epoch": (trainer.epoch_population, (state, hyper, start_epoch)),
+        "epoch": (trainer.epoch_population, (state, hyper, start_epoch, *refill)),
         "evaluation": (trainer.evaluate_population, (state, eval_keys(start_epoch), hyper)),
     })
     for epoch in range(start_epoch, stop):
         t0 = time.time()
-        state, metrics = trainer.epoch_population(state, hyper, epoch)
+        state, metrics = trainer.epoch_population(state, hyper, epoch, *refill)
         metrics = jax.device_get(metrics)
         dt = time.time() - t0
         clock.epochs.append(dt)

@@ -100,7 +100,8 @@ class Trainer:
     ``update_manager(agent, buffer, key, hyper, update_index)`` (off-policy correction
     included) and ``update_mdn(agent, buffer, key, hyper)``.
     Population functions (leading member axis on state and hyper, jitted, state
-    donated): ``init_population``, ``epoch_population``, ``evaluate_population``.
+    donated): ``init_population``, ``epoch_population(state, hyper, epoch_index
+    [, buffer_start_step])``, ``evaluate_population``.
     """
 
     config: TrainConfig
@@ -334,8 +335,10 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         (env_state, _), out = jax.lax.scan(step, (env_state, subgoal), (keys, jnp.arange(c)))
         return env_state, out
 
+    warmup = max(config.learning_starts, config.batch_size, config.worker_batch())
+
     # ------------------------------------------------------------------ one episode
-    def episode(carry, xs, hyper: HyperArrays, epoch_index):
+    def episode(carry, xs, hyper: HyperArrays, epoch_index, buffer_start_step):
         ts: TrainState = carry
         episode_in_epoch = xs
         global_episode = epoch_index * config.episodes_per_epoch + episode_in_epoch
@@ -377,8 +380,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             )
             manager_buffer = replay_add(ts.manager_buffer, manager_tr)
             update_count = global_episode * periods + m
-            learning = steps_after >= max(config.learning_starts, config.batch_size,
-                                          config.worker_batch())
+            # Unbatched under vmap (no buffer size in it), so this stays a real cond and
+            # the actor-delay conds inside it are not turned into selects.
+            learning = steps_after - buffer_start_step >= warmup
             agent, learn_metrics = jax.lax.cond(
                 learning,
                 lambda a: learn(a, (worker_buffer, manager_buffer), k_learn, hyper, update_count),
@@ -454,10 +458,16 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
 
     learn_metrics_shape = _learn_metrics_shape()
 
-    def epoch(ts: TrainState, hyper: HyperArrays, epoch_index) -> tuple[TrainState, dict]:
-        """One epoch for one member. ``epoch_index`` must be unbatched under vmap."""
+    def epoch(ts: TrainState, hyper: HyperArrays, epoch_index,
+              buffer_start_step=0) -> tuple[TrainState, dict]:
+        """One epoch for one member. ``epoch_index`` must be unbatched under vmap.
+
+        ``buffer_start_step`` (unbatched) is the env step at which the replay buffers
+        began to fill: 0, or where a run resumed without its buffers restarted them.
+        Updates begin ``learning_starts`` env steps after it.
+        """
         ts, metrics = jax.lax.scan(
-            lambda carry, e: episode(carry, e, hyper, epoch_index),
+            lambda carry, e: episode(carry, e, hyper, epoch_index, buffer_start_step),
             ts, jnp.arange(config.episodes_per_epoch),
         )
         metrics = jax.tree.map(jnp.mean, metrics)
@@ -550,7 +560,13 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         return ts, metrics
 
     init_population = jax.jit(jax.vmap(init))
-    epoch_population = jax.jit(jax.vmap(epoch, in_axes=(0, 0, None)), donate_argnums=0)
+    def population_epoch(ts, hyper, epoch_index, buffer_start_step=0):
+        return jax.vmap(epoch, in_axes=(0, 0, None, None))(ts, hyper, epoch_index,
+                                                            buffer_start_step)
+
+    # Called without buffer_start_step, 0 is compiled in; run.py passes it only after a
+    # resume without buffers, so every other caller shares one program.
+    epoch_population = jax.jit(population_epoch, donate_argnums=0)
     evaluate_population = jax.jit(jax.vmap(lambda ts, k, h: evaluate(ts.agent, k, h)))
     return Trainer(
         config=config, env=env, manager_nets=manager_nets, worker_nets=worker_nets, mdn=mdn,

@@ -28,19 +28,16 @@ if _FLAGS not in os.environ.get("XLA_FLAGS", ""):
 OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False}
 
 
-# Seconds each module took in the suite (2-core development CPU, 2026-12-17, `make test`
-# with `--durations=0`; test_train.py, test_gpu_rows.py and test_train_ant.py as estimated
-# after their longest tests were shortened that day, test_profile_updates.py from its
-# 70 s alone on a slower 2-core machine). Only their order matters: `make test` runs
-# modules whole on 2 workers (`--dist loadfile`, `--no-loadscope-reorder`), heaviest
-# first, so no long module starts last while the other worker idles (xdist's own order,
-# by number of tests, put the one-test Ant training module last); modules not listed
-# follow in file order.
+# Seconds each module took in the suite (2-core development CPU, 2026-12-19, `make test`
+# with `--durations=0`; test_profile_updates.py's long test is `slow` since). Only their
+# order matters: `make test` runs modules whole on 2 workers (`--dist loadfile`,
+# `--no-loadscope-reorder`), heaviest first, so no long module starts last while the
+# other worker idles (xdist's own order, by number of tests, put the one-test Ant
+# training module last); modules not listed follow in file order.
 MODULE_SECONDS = {
-    "test_envs.py": 210, "test_train.py": 150, "test_checkpoint.py": 174,
-    "test_train_ant.py": 100, "test_figures.py": 99, "test_td3.py": 58,
-    "test_coarse_dynamics.py": 43, "test_profile_updates.py": 40, "test_gpu_rows.py": 30,
-    "test_sweep.py": 29,
+    "test_train.py": 230, "test_checkpoint.py": 193, "test_envs.py": 183,
+    "test_train_ant.py": 131, "test_figures.py": 119, "test_gpu_rows.py": 64,
+    "test_td3.py": 61, "test_coarse_dynamics.py": 53, "test_sweep.py": 50,
 }
 
 

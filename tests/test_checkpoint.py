@@ -461,6 +461,42 @@ def test_load_selects_members_by_index_and_label(full):
         np.testing.assert_array_equal(v, full.state[".agent" + k][1], err_msg=k)
 
 
+def test_load_of_an_epoch_not_kept_names_the_kept_ones(full):
+    with pytest.raises(FileNotFoundError, match=r"no checkpoint of epoch 7 .*kept epochs: 0, 1, 2"):
+        s3jax.load(full.run_dir, epoch=7)
+
+
+def test_resuming_a_complete_run_trains_nothing_and_keeps_its_record(full, tmp_path, capsys):
+    run_dir = copy_run(full.run_dir, tmp_path / "run")
+    files = ("summary.json", "metrics.csv", "config.json")
+    before = {name: (run_dir / name).read_bytes() for name in files}
+    result = train(run_dir, resume=True, quiet=False)
+    assert result.history == []
+    assert result.trainer.epoch_population._cache_size() == 0  # nothing compiled
+    assert "is complete: 3 of 3 epochs" in capsys.readouterr().out
+    assert {name: (run_dir / name).read_bytes() for name in files} == before
+    for k, v in helper.flat_leaves(result.state.agent).items():
+        np.testing.assert_array_equal(v, full.state[".agent" + k], err_msg=k)
+
+
+@pytest.mark.slow  # 30-50 s: the resumed run's epoch is its own program
+def test_a_run_resumed_without_its_buffers_warms_up_again(full, tmp_path):
+    """Without buffers in the checkpoint a resumed run refills them: no update samples a
+    buffer below its warm-up size, as epoch 0 of a fresh run does not."""
+    run_dir = tmp_path / "run"
+    first = train(run_dir, max_epochs=1, save_buffers=False)
+    resumed = train(run_dir, resume=True, max_epochs=1, save_buffers=False)
+    fresh_share = np.asarray(first.history[0]["learning"])
+    assert np.all(fresh_share < 1) and np.all(fresh_share > 0)
+    np.testing.assert_array_equal(resumed.history[0]["learning"], fresh_share)
+    np.testing.assert_array_equal(full.history[1]["learning"], 1.0)  # with its buffers
+
+
+def test_repeated_member_labels_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="labels must be unique"):
+        train(tmp_path / "run", hypers=HYPERS[:1] * 2, seeds=[0, 0], labels=["s3-s0"] * 2)
+
+
 @pytest.mark.parametrize("member", [2, -1, "s3-s9", 1.5, True])
 def test_load_rejects_a_bad_member(full, member):
     with pytest.raises(ValueError, match=r"not in this run; members .*0: s3-s0, 1: hrac-s1"):

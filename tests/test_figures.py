@@ -31,8 +31,9 @@ from test_train import TINY  # the shared tiny config
 import s3jax
 from s3jax import coarse_dynamics as cd
 from s3jax import figures
+from s3jax.checkpoint import read_record
 from s3jax.config import algorithm_hyper
-from s3jax.run import run_population
+from s3jax.run import evaluation_keys, run_population
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "experiments" / "notebooks").glob("*.ipynb"))
@@ -247,7 +248,7 @@ def test_eval_records_replay_the_checkpoints(run_dir):
     c, ep = 5, EPOCHS - 1
     rec = figures.read_eval_record(run_dir, ep)
     assert list(rec["labels"]) == LABELS
-    key = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(10_000), ep), len(LABELS))
+    key = evaluation_keys(read_record(run_dir)["seeds"], ep)
     for i in (0, 2):
         loaded = s3jax.load(run_dir, member=i, epoch=ep)
         traj = figures.eval_rollout(loaded, key[i])

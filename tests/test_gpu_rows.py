@@ -88,7 +88,7 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
         assert "1,200/1,200 steps" in log
         assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
 
-    cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*"))
+    cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
     assert len(cached) == 2  # one epoch program per c, in the persistent cache
 
 
@@ -99,7 +99,7 @@ def test_gpu_rows_resume_auto_continues_a_saved_run_and_restarts_an_unsaved_one(
     (a call that died before saving) is moved aside and its run starts afresh. (Slow: a
     second training call; test_gpu_rows_resume_flags checks the flags it passes.)"""
     tmp_path, env, out, _ = first_call
-    cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*"))
+    cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
     for f in out.iterdir():
         f.unlink()
     shutil.rmtree(tmp_path / "runs" / "pointmaze-t" / "checkpoints")
@@ -121,7 +121,7 @@ def test_gpu_rows_resume_auto_continues_a_saved_run_and_restarts_an_unsaved_one(
         summary = json.load(tar.extractfile("pointmaze-t/summary.json"))
     assert (summary["first_epoch"], summary["env_steps_per_member"]) == (0, 2000)
     # both programs came from the cache: no new epoch program was written
-    assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_epoch-*")) == cached
+    assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*")) == cached
 
 
 def test_gpu_rows_resume_flags(tmp_path):

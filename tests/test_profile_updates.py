@@ -25,6 +25,7 @@ def test_kernel_families_drop_only_numeric_suffixes():
     assert prof.kernel_family("sm90_xmma_gemm_f32f32_tf32f32") == "sm90_xmma_gemm_f32f32_tf32f32"
 
 
+@pytest.mark.slow  # 40-90 s on a 2-core CPU (one part alone costs 33 s: the trainer's build)
 def test_every_part_is_timed_at_every_unroll_and_traced(tmp_path):
     out = tmp_path / "p.md"
     text = prof.main(["--env", "pointmaze", "--sweep", str(ALGOS), "--set", "seeds=[0]",

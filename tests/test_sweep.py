@@ -111,3 +111,27 @@ def test_every_shipped_sweep_file_loads_and_its_gpu_programs_fit_an_h100(path):
         biggest = max(load_sweep(path, TrainConfig(env="antpush")),
                       key=lambda pop: len(pop.labels) * pop.config.num_envs)
         assert estimate_bytes(biggest)["total"] < 70 * 2**30
+
+
+def test_a_resumed_sweep_keeps_its_saved_length_unless_steps_are_given(tmp_path, monkeypatch):
+    """``experiments/sweep.py --resume`` without ``--steps`` continues to the saved run's
+    length, not to TrainConfig's 5M default (run_population is stubbed: no training)."""
+    from experiments import sweep as script
+    from s3jax.checkpoint import config_record
+
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text("algos: [s3]\nseeds: [0]\nconfig: {num_envs: 4, manager_period: 5}\n")
+    monkeypatch.chdir(tmp_path)
+    run_dir = tmp_path / "runs" / "tiny"
+    run_dir.mkdir(parents=True)
+    saved = dataclasses.replace(TrainConfig(env="pointmaze"), num_envs=4, manager_period=5,
+                                total_env_steps=600)
+    (run_dir / "config.json").write_text(json.dumps(config_record(saved, [], []), default=list))
+    asked = []
+    monkeypatch.setattr(script, "run_population",
+                        lambda config, *a, **k: asked.append(config.total_env_steps))
+    monkeypatch.setattr(script, "check_fits", lambda pop: {"total": 0})
+    argv = ["--env", "pointmaze", "--sweep", str(spec), "--name", "tiny", "--resume"]
+    assert script.main(argv) == 0
+    assert script.main([*argv, "--steps", "1200"]) == 0
+    assert asked == [600, 1200]

@@ -151,9 +151,10 @@ def test_three_algorithms_differ_only_by_coefficients(population):
 def test_the_manager_reward_carries_each_periods_potential():
     """The epoch stores r~_k = 0.1 r_ext + gamma Phi_k - Phi_{k-1} with Phi_k the MDN's
     dispersion at period k's own (s_k, g_k), Phi_{-1} = 0 at every episode start, and
-    the terminal flag on the last period. Learning is off, so the MDN is the initial
-    one and, from one seed, HRAC's stored reward is the extrinsic part of every member's."""
-    config = dataclasses.replace(TINY, learning_starts=10**9, episodes_per_epoch=2)
+    the terminal flag on the last period. Learning is off (the buffers "started" far
+    ahead, as after a resume without them), so the MDN is the initial one and, from one
+    seed, HRAC's stored reward is the extrinsic part of every member's."""
+    config = dataclasses.replace(TINY, episodes_per_epoch=2)
     trainer = make_train(config)
     beta = 0.5
     hypers = [algorithm_hyper("hrac"), algorithm_hyper("s3", beta=beta),
@@ -162,7 +163,7 @@ def test_the_manager_reward_carries_each_periods_potential():
     stacked = stack_hypers(hypers)
     state = trainer.init_population(jnp.stack([jax.random.PRNGKey(3)] * 4), stacked)
     mdn_before = jax.tree.map(np.asarray, state.agent.mdn.params)
-    state, metrics = trainer.epoch_population(state, stacked, 0)
+    state, metrics = trainer.epoch_population(state, stacked, 0, 10**9)
     assert np.all(np.asarray(metrics["learning"]) == 0)
     periods, n = trainer.env.episode_length // config.manager_period, config.num_envs
     rows = 2 * periods * n
