@@ -122,13 +122,13 @@ def resume_settings(args: TrainArgs, asked: TrainConfig
         raise ValueError(f"{args.resume} was trained with other settings; refusing to "
                          "resume:\n  " + "\n  ".join(refused))
     defaults = TrainArgs()
-    for name, asked, default_value, saved in (
+    for name, given, default_value, saved in (
         ("env", args.env, defaults.env, saved_config.env),
         ("algo", args.algo, defaults.algo, saved_config.algo),
         ("seeds", list(args.seeds), list(defaults.seeds), seeds),
     ):
-        if asked not in (default_value, saved):
-            print(f"warning: --{name} {asked} ignored: {args.resume} continues with {saved}",
+        if given not in (default_value, saved):
+            print(f"warning: --{name} {given} ignored: {args.resume} continues with {saved}",
                   file=sys.stderr)
     return config, saved_hypers, seeds, labels, bool(record.get("save_buffers", True))
 
