@@ -560,6 +560,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         return ts, metrics
 
     init_population = jax.jit(jax.vmap(init))
+
     def population_epoch(ts, hyper, epoch_index, buffer_start_step=0):
         return jax.vmap(epoch, in_axes=(0, 0, None, None))(ts, hyper, epoch_index,
                                                             buffer_start_step)
