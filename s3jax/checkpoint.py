@@ -79,19 +79,22 @@ def setting_diffs(a: dict, b: dict, skip: tuple[str, ...] = (),
     return diffs
 
 
+def _normalised(record: dict) -> dict:
+    """A run record with its config and hypers read back through their dataclasses, so a
+    field added since the run was saved compares at its default (older runs resume)."""
+    config, hypers, _ = config_from_record(_jsonable(record))
+    return _jsonable({**record, "config": dataclasses.asdict(config),
+                      "hypers": [dataclasses.asdict(h) for h in hypers]})
+
+
 def check_compatible(saved: dict, current: dict) -> None:
     """Refuse to resume a run with a different structure or population."""
-    a, b = _jsonable(saved), _jsonable(current)
-    # A field added since the run was saved compares at its default (old runs resume).
-    defaults = _jsonable(dataclasses.asdict(TrainConfig()))
-    a["config"] = {**defaults, **a["config"]}
+    a, b = _normalised(saved), _normalised(current)
     diffs = setting_diffs(a, b, skip=RESUMABLE_FIELDS)
-    # Through Hyper, so a field added since the run was saved compares at its default.
-    ha, hb = ([_jsonable(dataclasses.asdict(Hyper(**h))) for h in r["hypers"]] for r in (a, b))
-    if len(ha) != len(hb):
-        diffs.append(f"population size: saved {len(ha)} vs now {len(hb)}")
+    if len(a["hypers"]) != len(b["hypers"]):
+        diffs.append(f"population size: saved {len(a['hypers'])} vs now {len(b['hypers'])}")
     else:
-        for i, (x, y) in enumerate(zip(ha, hb, strict=True)):
+        for i, (x, y) in enumerate(zip(a["hypers"], b["hypers"], strict=True)):
             diffs += field_diffs(x, y, prefix=f"hyper[{i}].")
     if a["labels"] != b["labels"]:
         diffs.append(f"members: saved {a['labels']} vs now {b['labels']}")
