@@ -26,6 +26,7 @@ retraining) are computed from unbatched counters so they stay real branches.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -386,7 +387,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             agent, learn_metrics = jax.lax.cond(
                 learning,
                 lambda a: learn(a, (worker_buffer, manager_buffer), k_learn, hyper, update_count),
-                lambda a: (a, jax.tree.map(jnp.zeros_like, learn_metrics_shape)),
+                lambda a: (a, jax.tree.map(jnp.zeros_like, learn_metrics_shape())),
                 agent,
             )
             ts = ts.replace(agent=agent, worker_buffer=worker_buffer, manager_buffer=manager_buffer)
@@ -447,16 +448,19 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         }
         return ts, ep_metrics
 
-    # Shapes of the learning metrics, for the not-yet-learning branch of the cond.
-    def _learn_metrics_shape():
+    @functools.cache
+    def learn_metrics_shape():
+        """Shapes of the learning metrics, for the not-yet-learning branch of the cond.
+
+        Traced at the first epoch trace and kept: a trainer that only loads, evaluates
+        or sizes a run never pays for tracing ``init`` and ``learn`` here.
+        """
         def probe(key):
             ts = init(key, None)
             hyper = hyper_arrays(Hyper())
             return learn(ts.agent, (ts.worker_buffer, ts.manager_buffer), key, hyper, 0)[1]
 
-        return jax.eval_shape(probe, jax.random.PRNGKey(0))
-
-    learn_metrics_shape = _learn_metrics_shape()
+        return jax.eval_shape(probe, jax.ShapeDtypeStruct((2,), jnp.uint32))
 
     def epoch(ts: TrainState, hyper: HyperArrays, epoch_index,
               buffer_start_step=0) -> tuple[TrainState, dict]:

@@ -264,16 +264,12 @@ def test_checkpoint_payload_bytes_are_what_a_save_writes(full, tmp_path):
     assert written["b"] < written["a"] <= every + 2**20  # + orbax's metadata files
 
 
-def test_compile_is_timed_apart_from_the_epochs(tmp_path):
+def test_compile_is_timed_apart_from_the_epochs(full):
     """``summary.json`` splits compile from run time: both programs are compiled before
-    the first epoch, so the first epoch costs about what later ones do."""
-    jax.config.update("jax_enable_compilation_cache", False)  # a real compile to time
-    try:
-        run_population(CONFIG, HYPERS[:1], SEEDS[:1], LABELS[:1], run_dir=tmp_path / "run",
-                       max_epochs=3, quiet=True, tensorboard=False)
-    finally:
-        jax.config.update("jax_enable_compilation_cache", True)
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    the first epoch, so the first epoch costs about what later ones do. ``full`` is the
+    module's first run, so its programs were compiled into the module's empty cache,
+    not loaded (a load would fail the first-epoch bound below)."""
+    summary = json.loads((full.run_dir / "summary.json").read_text())
     compile_s = summary["compile_s"]
     assert set(compile_s) == {"epoch", "evaluation"}
     # a tiny CPU epoch is far cheaper than its compile, and the first no longer carries it
@@ -289,7 +285,7 @@ def test_compile_is_timed_apart_from_the_epochs(tmp_path):
     # config.json env_config, every field of the env's config
     import envs_mjx
 
-    env_config = read_record(tmp_path / "run")["env_config"]
+    env_config = read_record(full.run_dir)["env_config"]
     assert set(env_config) == {f.name for f in dataclasses.fields(
         envs_mjx.config_of(CONFIG.env, **dict(CONFIG.env_overrides)))}
     assert summary["xla_flags"] == os.environ.get("XLA_FLAGS", "")
