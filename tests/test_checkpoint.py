@@ -267,8 +267,8 @@ def test_checkpoint_payload_bytes_are_what_a_save_writes(full, tmp_path):
 def test_compile_is_timed_apart_from_the_epochs(full):
     """``summary.json`` splits compile from run time: both programs are compiled before
     the first epoch, so the first epoch costs about what later ones do. ``full`` is the
-    module's first run, so its programs were compiled into the module's empty cache,
-    not loaded (a load would fail the first-epoch bound below)."""
+    module's first run (the file's first test asks for it), so its programs were
+    compiled into the module's empty cache, not loaded from it."""
     summary = json.loads((full.run_dir / "summary.json").read_text())
     compile_s = summary["compile_s"]
     assert set(compile_s) == {"epoch", "evaluation"}
