@@ -298,18 +298,19 @@ def test_vmap_over_hyperparameters_matches_unvmapped():
         assert jnp.abs(flat[i] - flat[j]).max() > 1e-3
 
 
-def test_bench_actor_turn_times_both_variants():
-    """``experiments/bench_actor_turn.py`` runs both programs and prints a row for each."""
-    import subprocess
+def test_bench_actor_turn_times_both_variants(monkeypatch, capsys):
+    """``experiments/bench_actor_turn.py`` runs both programs and prints a row for each
+    (its ``main``, in this process: a second interpreter would compete with the other
+    test worker for the CPU)."""
     import sys
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[1]
-    out = subprocess.run(
-        [sys.executable, str(root / "experiments" / "bench_actor_turn.py"), "--env",
-         "pointmaze", "--members", "2", "--batch", "16", "--steps", "4", "--repeats", "1"],
-        capture_output=True, text=True, timeout=300, cwd=root, check=True,
-    ).stdout
+    from experiments import bench_actor_turn
+
+    monkeypatch.setattr(sys, "argv", [
+        "bench_actor_turn.py", "--env", "pointmaze", "--members", "2", "--batch", "16",
+        "--steps", "4", "--repeats", "1"])
+    bench_actor_turn.main()
+    out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| ") and "(" in line]
     assert [r.split("|")[1].strip() for r in rows] == [
         "traced (i % 1) == 0 (cond)", "static True (no cond)"

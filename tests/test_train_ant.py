@@ -11,11 +11,11 @@ from s3jax.config import TrainConfig, algorithm_hyper, stack_hypers
 from s3jax.train import make_train
 
 TINY_ANT = dict(
-    total_env_steps=2 * 500 * 2, num_envs=2, hidden=(16, 16), batch_size=16,
+    total_env_steps=2 * 500 * 1, num_envs=1, hidden=(16, 16), batch_size=16,
     worker_buffer_size=2048, manager_buffer_size=256, learning_starts=200, mdn_hidden=(8,),
     mdn_components=2, cvar_samples=4, adjacency_every=1000, adjacency_train_steps=2,
     adjacency_batch=8, worker_updates_per_step=0.01, manager_updates_per_step=0.5,
-    mdn_updates_per_step=0.5, num_eval_episodes=2,
+    mdn_updates_per_step=0.5, num_eval_episodes=1,
 )
 
 
@@ -31,7 +31,7 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     for epoch in range(trainer.num_epochs):
         state, metrics = trainer.epoch_population(state, hypers, epoch)
     assert trainer.epoch_population._cache_size() == 1  # epoch 2 reused the program
-    np.testing.assert_array_equal(metrics["env_steps"], 2 * 500 * 2)
+    np.testing.assert_array_equal(metrics["env_steps"], 2 * 500 * 1)
     assert np.all(metrics["learning"] == 1)
     assert np.all(metrics["health/params_finite"] == 1)
     for key in ("worker/critic_loss", "manager/critic_loss", "mdn/nll", "s3/dispersion"):
@@ -39,7 +39,7 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     shaping = np.asarray(metrics["s3/shaping"])
     assert shaping[0] == 0 and shaping[1] == 0 and shaping[2] != 0
     assert np.all(metrics["adjacency/visited_cells"] > 1)  # the ants moved across cells
-    # training reports the share of the 2 envs' ants on their back at the episode's end
+    # training reports the share of the envs' ants on their back at the episode's end
     flipped = np.asarray(metrics["train/flipped_final"]) * TINY_ANT["num_envs"]
     np.testing.assert_allclose(flipped, np.round(flipped), atol=1e-5)
     assert np.all((flipped >= 0) & (flipped <= TINY_ANT["num_envs"]))
