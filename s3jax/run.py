@@ -144,6 +144,7 @@ def run_population(
                 ckpt.close()
                 raise FileNotFoundError(f"nothing to resume under {run_dir}/checkpoints")
             start_epoch = last + 1
+            _, state = ckpt.restore(state, last)
             if start_epoch >= trainer.num_epochs:
                 # Nothing to train: leave summary.json, metrics and record as they are.
                 ckpt.close()
@@ -152,9 +153,7 @@ def run_population(
                           f"epochs ({trainer.num_epochs * trainer.steps_per_epoch:,} env steps "
                           "per member); pass more total_env_steps (--steps) to continue it",
                           flush=True)
-                _, state = ckpt.restore(state, last)
                 return RunResult(trainer=trainer, state=state, history=[], run_dir=run_dir)
-            _, state = ckpt.restore(state, last)
             # Epochs after the checkpoint (logged, then killed before or during their
             # save) are trained again: drop their rows so metrics.csv has each once.
             _truncate_metrics(run_dir / "metrics.csv", start_epoch)
