@@ -47,8 +47,10 @@ config:
 
 @pytest.fixture(scope="module")
 def first_call(tmp_path_factory):
-    """One device call of two PointMaze runs (c = 5 and 10) side by side, 3 epochs each:
-    the folder it ran in, its environment, its output folder and its stdout."""
+    """One device call of a PointMaze run at c = 10 (``TASK@C``) in concurrent mode, 3
+    epochs: the folder it ran in, its environment, its output folder and its stdout.
+    (One run, not two side by side: each is a compile on CI's two cores; how jobs are
+    named, split and resumed is checked without training by test_gpu_rows_flags.)"""
     tmp_path = tmp_path_factory.mktemp("gpu_rows")
     sweep = tmp_path / "tiny.yaml"
     sweep.write_text(SWEEP)
@@ -57,10 +59,10 @@ def first_call(tmp_path_factory):
     out.mkdir()
     env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": sys.executable,
            "SWEEP": str(sweep), "NAME": "t", "EXTRA": "--steps 1200",  # 3 epochs of 400
+           "BUFFERS": "1",  # as the GPU rows run: a resume keeps its buffers and its program
            "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run(
-        ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze pointmaze@10", "400",
-         "concurrent"],
+        ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze@10", "400", "concurrent"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -70,10 +72,9 @@ def first_call(tmp_path_factory):
 def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
     tmp_path, _, out, stdout = first_call
     returned = sorted(p.name for p in out.iterdir() if p.name != "smi.log")
-    assert returned == ["pointmaze-t-c10.tgz", "pointmaze-t.tgz"], stdout[-3000:]
-    assert len(list(out.iterdir())) <= 8
+    assert returned == ["pointmaze-t-c10.tgz"], stdout[-3000:]
 
-    for run, c in (("pointmaze-t", 5), ("pointmaze-t-c10", 10)):
+    for run, c in (("pointmaze-t-c10", 10),):
         with tarfile.open(out / f"{run}.tgz") as tar:
             names = set(tar.getnames())
             record = json.load(tar.extractfile(f"{run}/config.json"))
@@ -89,7 +90,7 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
         assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
 
     cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
-    assert len(cached) == 2  # one epoch program per c, in the persistent cache
+    assert len(cached) == 1  # the epoch program, in the persistent cache
 
 
 @pytest.mark.slow
@@ -97,12 +98,14 @@ def test_gpu_rows_resume_auto_continues_a_saved_run_and_restarts_an_unsaved_one(
     """RESUME=auto, as a second call on a warm device: the run with a checkpoint continues
     to more steps, its epoch program from the persistent cache; a directory without one
     (a call that died before saving) is moved aside and its run starts afresh. (Slow: a
-    second training call; test_gpu_rows_resume_flags checks the flags it passes.)"""
+    second training call; test_gpu_rows_flags checks the flags it passes.)"""
     tmp_path, env, out, _ = first_call
     cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
     for f in out.iterdir():
         f.unlink()
-    shutil.rmtree(tmp_path / "runs" / "pointmaze-t" / "checkpoints")
+    unsaved = tmp_path / "runs" / "pointmaze-t"  # what a call that died before saving leaves
+    unsaved.mkdir()
+    shutil.copy(tmp_path / "runs" / "pointmaze-t-c10" / "config.json", unsaved)
     env.update(RESUME="auto", EXTRA="--steps 2000")
     proc = subprocess.run(
         ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze pointmaze@10", "400"],
@@ -120,34 +123,50 @@ def test_gpu_rows_resume_auto_continues_a_saved_run_and_restarts_an_unsaved_one(
     with tarfile.open(out / "pointmaze-t.tgz") as tar:
         summary = json.load(tar.extractfile("pointmaze-t/summary.json"))
     assert (summary["first_epoch"], summary["env_steps_per_member"]) == (0, 2000)
-    # both programs came from the cache: no new epoch program was written
-    assert sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*")) == cached
+    # the resumed run's program came from the cache; only the fresh c = 5 run compiled one
+    now = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
+    assert set(cached) < set(now) and len(now) == 2
 
 
-def test_gpu_rows_resume_flags(tmp_path):
-    """What each RESUME value passes to sweep.py (PY=echo prints the command instead)."""
+def test_gpu_rows_flags(tmp_path):
+    """What each job and RESUME value passes to sweep.py (PY=echo prints the command
+    instead): ``TASK@C`` names the run ``TASK-NAME-cC`` and sets c, "sequential" splits
+    the budget between the jobs and "concurrent" gives each the whole of it."""
     out = tmp_path / "out"
     out.mkdir()
     (tmp_path / "runs" / "task-t" / "checkpoints" / "latest" / "3").mkdir(parents=True)
-    commands = {}
-    for resume in ("", "1", "auto"):
+
+    def call(resume: str, mode: str = "sequential") -> dict[str, list[str]]:
         env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": "echo", "NAME": "t",
                "RESUME": resume}
         proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_rows.sh"),
-                               "task other", "100"], cwd=tmp_path, env=env,
+                               "task other@10", "100", mode], cwd=tmp_path, env=env,
                               capture_output=True, text=True, timeout=60)
         # nothing trained, so no summary: the script says so and fails
-        assert proc.returncode == 1 and "other-t: no summary.json" in proc.stdout
-        commands[resume] = {  # a run with a directory keeps its log there, appended
+        assert proc.returncode == 1 and "other-t-c10: no summary.json" in proc.stdout
+        return {  # a run with a directory keeps its log there, appended
             "task-t": (tmp_path / "runs" / "task-t" / "train.log").read_text()
             .splitlines()[-1].split(),
-            "other-t": (out / "other-t.log").read_text().split()}
-    assert "--resume" not in commands[""]["task-t"] + commands[""]["other-t"]
-    assert "--resume" in commands["1"]["task-t"] and "--resume" in commands["1"]["other-t"]
+            "other-t-c10": (out / "other-t-c10.log").read_text().split()}
+
+    commands = {resume: call(resume) for resume in ("", "1", "auto")}
+    assert "--resume" not in commands[""]["task-t"] + commands[""]["other-t-c10"]
+    assert "--resume" in commands["1"]["task-t"] and "--resume" in commands["1"]["other-t-c10"]
     # auto: only the run with a checkpoint resumes
     assert "--resume" in commands["auto"]["task-t"]
-    assert "--resume" not in commands["auto"]["other-t"]
+    assert "--resume" not in commands["auto"]["other-t-c10"]
     assert commands["auto"]["task-t"][:4] == ["experiments/sweep.py", "--env", "task", "--sweep"]
+
+    def value(command: list[str], flag: str) -> str:
+        return command[command.index(flag) + 1]
+
+    task, other = commands[""]["task-t"], commands[""]["other-t-c10"]
+    assert (value(task, "--env"), value(task, "--name")) == ("task", "task-t")
+    assert (value(other, "--env"), value(other, "--name")) == ("other", "other-t-c10")
+    assert value(other, "--set") == "config.manager_period=10" and "--set" not in task
+    assert value(task, "--time-budget-s") == value(other, "--time-budget-s") == "50"
+    concurrent = call("", "concurrent")
+    assert [value(c, "--time-budget-s") for c in concurrent.values()] == ["100", "100"]
 
 
 def run_probe(tmp_path: Path, fake_python: str, script: str = "gpu_physics_probe.sh",
