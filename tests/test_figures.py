@@ -51,17 +51,32 @@ def run_dir(tmp_path_factory):
     return path
 
 
-def _execute_notebook(path: Path, run_dir: Path, cwd: Path):
-    """Run a notebook on the venv's python3 kernel with S3JAX_RUN set; the executed nb."""
+def _execute_notebooks(paths: list[Path], run_dir: Path, cwd: Path) -> dict[str, object]:
+    """Run the notebooks one after another in one python3 kernel (the venv's) with
+    S3JAX_RUN set: {name: the executed notebook, or the exception its cells raised}.
+    The user namespace is reset between notebooks, so each must define what it uses;
+    what the kernel keeps is what a user's does too: imported modules and jit caches
+    (one kernel, not four, is about 30 CPU-s less of CI's two cores)."""
     import nbformat
     from nbclient import NotebookClient
 
-    nb = nbformat.read(path, as_version=4)
     env = {**os.environ, "S3JAX_RUN": str(run_dir), "S3JAX_EPISODES": "8"}
-    # kernel "python3": jupyter_client starts it with this interpreter (the venv's)
-    NotebookClient(nb, kernel_name="python3", timeout=300,
-                   resources={"metadata": {"path": str(cwd)}}).execute(env=env)
-    return nb
+    reset = nbformat.v4.new_code_cell("%reset -f\nimport matplotlib.pyplot\nmatplotlib.pyplot.close('all')")
+    results: dict[str, object] = {}
+    client = NotebookClient(nbformat.v4.new_notebook(), kernel_name="python3", timeout=300,
+                            resources={"metadata": {"path": str(cwd)}})
+    with client.setup_kernel(env=env):
+        for path in paths:
+            nb = nbformat.read(path, as_version=4)
+            client.nb = nb
+            try:
+                client.execute_cell(reset, -1)
+                for index, cell in enumerate(nb.cells):
+                    client.execute_cell(cell, index)
+                results[path.name] = nb
+            except Exception as e:  # noqa: BLE001 -- re-raised by the notebook's own test
+                results[path.name] = e
+    return results
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -77,7 +92,7 @@ def background(run_dir, tmp_path_factory):
     )
     pool = ThreadPoolExecutor(max_workers=1)
     cwd = tmp_path_factory.mktemp("nb")
-    notebooks = {p.name: pool.submit(_execute_notebook, p, run_dir, cwd) for p in NOTEBOOKS}
+    notebooks = pool.submit(_execute_notebooks, NOTEBOOKS, run_dir, cwd)
     yield {"cli": cli, "cli_log": log, "cli_out": out / "figs", "notebooks": notebooks}
     pool.shutdown(wait=True, cancel_futures=True)
     if cli.poll() is None:
@@ -333,7 +348,9 @@ def test_notebooks_are_generated_and_clean():
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_executes(path, background):
     """Every cell runs (nbclient raises CellExecutionError otherwise) and a figure shows."""
-    nb = background["notebooks"][path.name].result(timeout=600)
+    nb = background["notebooks"].result(timeout=900)[path.name]
+    if isinstance(nb, Exception):
+        raise nb
     outputs = [o for c in nb.cells for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any(o.output_type in ("display_data", "execute_result") and "image/png" in o.data
