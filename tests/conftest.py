@@ -36,7 +36,7 @@ OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_pa
 # training module last); modules not listed follow in file order.
 MODULE_SECONDS = {
     "test_train.py": 230, "test_checkpoint.py": 193, "test_envs.py": 183,
-    "test_train_ant.py": 131, "test_figures.py": 119, "test_gpu_rows.py": 64,
+    "test_train_ant.py": 50, "test_figures.py": 119, "test_gpu_rows.py": 64,
     "test_td3.py": 61, "test_coarse_dynamics.py": 53, "test_sweep.py": 50,
 }
 

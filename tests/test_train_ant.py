@@ -1,4 +1,11 @@
-"""Smoke: HIRO, HRAC and S3 train on the MJX Ant tasks in one compiled program."""
+"""Smoke: HIRO, HRAC and S3 on the MJX Ant tasks, as one compiled program.
+
+CI evaluates a 3-member population on AntMaze: the hierarchy's rollout through MJX
+with the Ant-only records (the torso's up axis, the contact count). Training epochs on
+each Ant task are ``slow``: the epoch program's compile alone is about a minute of
+CI's two cores (2-core CPU, 2026-12-20: compile ~57 s, epoch 8.5 s, evaluation's
+compile ~33 s), and the PointMaze tests cover the same updates (``make test-slow``
+runs all of it)."""
 
 from __future__ import annotations
 
@@ -19,15 +26,44 @@ TINY_ANT = dict(
 )
 
 
+def _population(env: str):
+    trainer = make_train(TrainConfig(env=env, **TINY_ANT))
+    hypers = stack_hypers([algorithm_hyper(a) for a in ("hiro", "hrac", "s3")])
+    state = trainer.init_population(jnp.stack([jax.random.PRNGKey(i) for i in range(3)]), hypers)
+    return trainer, hypers, state
+
+
+def _check_evaluation(trainer, hypers, state) -> None:
+    """Evaluation reports how many ants end on their back, from the per-step record,
+    and whether a physics step filled the env's contact cap (it must not: README)."""
+    keys = jnp.stack([jax.random.PRNGKey(7)] * 3)
+    ev, traj = trainer.evaluate_population(state, keys, hypers)
+    upright = np.asarray(traj["upright"])
+    assert upright.shape == (3, TINY_ANT["num_eval_episodes"], 500)
+    assert np.all(np.abs(upright) <= 1 + 1e-5) and np.all(upright[:, :, 0] > 0.5)
+    np.testing.assert_allclose(ev["eval/flipped_final"], (upright[:, :, -1] < 0).mean(1))
+    assert np.all(ev["eval/at_contact_cap"] == 0)
+    assert np.all(ev["eval/max_contacts"] >= 3) and np.all(ev["eval/max_contacts"] < 16)
+    positions = np.asarray(traj["positions"])
+    assert positions.shape == (3, TINY_ANT["num_eval_episodes"], 500, trainer.env.goal_dims)
+    assert np.all(np.isfinite(positions)) and np.all(np.isfinite(ev["eval/success_any"]))
+
+
 @pytest.mark.parametrize(
     "env",
     ["antmaze", pytest.param("antpush", marks=pytest.mark.slow),
      pytest.param("antfall", marks=pytest.mark.slow)],
 )
+def test_three_algorithms_evaluate_on_ant(env):
+    """The untrained population's evaluation: the manager's subgoals, the worker's
+    actions and MJX's steps in one program, with the Ant-only records."""
+    _check_evaluation(*_population(env))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env", ["antmaze", "antpush", "antfall"])
 def test_three_algorithms_train_on_ant_without_recompiling(env):
-    trainer = make_train(TrainConfig(env=env, **TINY_ANT))
-    hypers = stack_hypers([algorithm_hyper(a) for a in ("hiro", "hrac", "s3")])
-    state = trainer.init_population(jnp.stack([jax.random.PRNGKey(i) for i in range(3)]), hypers)
+    trainer, hypers, state = _population(env)
     for epoch in range(trainer.num_epochs):
         state, metrics = trainer.epoch_population(state, hypers, epoch)
     assert trainer.epoch_population._cache_size() == 1  # epoch 2 reused the program
@@ -43,14 +79,5 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     flipped = np.asarray(metrics["train/flipped_final"]) * TINY_ANT["num_envs"]
     np.testing.assert_allclose(flipped, np.round(flipped), atol=1e-5)
     assert np.all((flipped >= 0) & (flipped <= TINY_ANT["num_envs"]))
-    # evaluation reports how many ants end on their back, from the per-step record
-    keys = jnp.stack([jax.random.PRNGKey(7)] * 3)
-    ev, traj = trainer.evaluate_population(state, keys, hypers)
-    upright = np.asarray(traj["upright"])
-    assert upright.shape == (3, TINY_ANT["num_eval_episodes"], 500)
-    assert np.all(np.abs(upright) <= 1 + 1e-5) and np.all(upright[:, :, 0] > 0.5)
-    np.testing.assert_allclose(ev["eval/flipped_final"], (upright[:, :, -1] < 0).mean(1))
-    # and whether a physics step filled the env's contact cap (it must not: README)
     assert np.all(metrics["env/at_contact_cap"] == 0)
-    assert np.all(ev["eval/at_contact_cap"] == 0)
-    assert np.all(ev["eval/max_contacts"] >= 3) and np.all(ev["eval/max_contacts"] < 16)
+    _check_evaluation(trainer, hypers, state)
