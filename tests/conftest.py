@@ -29,8 +29,9 @@ OPTIMISED = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_pa
 
 
 # Seconds each module took in the suite (2-core development CPU, 2026-12-19, `make test`
-# with `--durations=0`; test_profile_updates.py's long test is `slow` since). Only their
-# order matters: `make test` runs modules whole on 2 workers (`--dist loadfile`,
+# with `--durations=0`; test_profile_updates.py's long test is `slow` since, and
+# test_train_ant.py's training tests are from 2026-12-20, after which it took 56 s). Their
+# order is what matters: `make test` runs modules whole on 2 workers (`--dist loadfile`,
 # `--no-loadscope-reorder`), heaviest first, so no long module starts last while the
 # other worker idles (xdist's own order, by number of tests, put the one-test Ant
 # training module last); modules not listed follow in file order.
