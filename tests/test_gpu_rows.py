@@ -74,20 +74,20 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
     returned = sorted(p.name for p in out.iterdir() if p.name != "smi.log")
     assert returned == ["pointmaze-t-c10.tgz"], stdout[-3000:]
 
-    for run, c in (("pointmaze-t-c10", 10),):
-        with tarfile.open(out / f"{run}.tgz") as tar:
-            names = set(tar.getnames())
-            record = json.load(tar.extractfile(f"{run}/config.json"))
-            log = tar.extractfile(f"{run}/train.log").read().decode()
-        assert {f"{run}/{f}" for f in ("train.log", "metrics.csv", "summary.json")} <= names
-        assert not any("/checkpoints" in n or "/tb" in n for n in names), sorted(names)
-        evals = sorted(n for n in names if n.startswith(f"{run}/eval/"))
-        on_disk = sorted((tmp_path / "runs" / run / "eval").glob("epoch_*.npz"))
-        assert len(on_disk) == 3
-        assert evals == [f"{run}/eval/{p.name}" for p in on_disk[-2:]]
-        assert record["config"]["manager_period"] == c
-        assert "1,200/1,200 steps" in log
-        assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
+    run = "pointmaze-t-c10"
+    with tarfile.open(out / f"{run}.tgz") as tar:
+        names = set(tar.getnames())
+        record = json.load(tar.extractfile(f"{run}/config.json"))
+        log = tar.extractfile(f"{run}/train.log").read().decode()
+    assert {f"{run}/{f}" for f in ("train.log", "metrics.csv", "summary.json")} <= names
+    assert not any("/checkpoints" in n or "/tb" in n for n in names), sorted(names)
+    evals = sorted(n for n in names if n.startswith(f"{run}/eval/"))
+    on_disk = sorted((tmp_path / "runs" / run / "eval").glob("epoch_*.npz"))
+    assert len(on_disk) == 3
+    assert evals == [f"{run}/eval/{p.name}" for p in on_disk[-2:]]
+    assert record["config"]["manager_period"] == 10  # from TASK@C
+    assert "1,200/1,200 steps" in log
+    assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
 
     cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
     assert len(cached) == 1  # the epoch program, in the persistent cache
