@@ -61,16 +61,20 @@ def _execute_notebooks(paths: list[Path], run_dir: Path, cwd: Path) -> dict[str,
     from nbclient import NotebookClient
 
     env = {**os.environ, "S3JAX_RUN": str(run_dir), "S3JAX_EPISODES": "8"}
-    reset = nbformat.v4.new_code_cell("%reset -f\nimport matplotlib.pyplot\nmatplotlib.pyplot.close('all')")
+    # nbclient stores each executed cell back at its index in client.nb: the reset runs
+    # in a scratch notebook of its own, so it never takes the place of a notebook's cell
+    scratch = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        "%reset -f\nimport matplotlib.pyplot\nmatplotlib.pyplot.close('all')")])
     results: dict[str, object] = {}
-    client = NotebookClient(nbformat.v4.new_notebook(), kernel_name="python3", timeout=300,
+    client = NotebookClient(scratch, kernel_name="python3", timeout=300,
                             resources={"metadata": {"path": str(cwd)}})
     with client.setup_kernel(env=env):
         for path in paths:
             nb = nbformat.read(path, as_version=4)
-            client.nb = nb
             try:
-                client.execute_cell(reset, -1)
+                client.nb = scratch
+                client.execute_cell(scratch.cells[0], 0)
+                client.nb = nb
                 for index, cell in enumerate(nb.cells):
                     client.execute_cell(cell, index)
                 results[path.name] = nb
@@ -351,6 +355,11 @@ def test_notebook_executes(path, background):
     nb = background["notebooks"].result(timeout=900)[path.name]
     if isinstance(nb, Exception):
         raise nb
+    import nbformat
+
+    source = nbformat.read(path, as_version=4)
+    assert [c.source for c in nb.cells] == [c.source for c in source.cells]  # each ran, as written
+    assert all(c.get("execution_count") for c in nb.cells if c.cell_type == "code" and c.source.strip())
     outputs = [o for c in nb.cells for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
     assert any(o.output_type in ("display_data", "execute_result") and "image/png" in o.data
