@@ -56,7 +56,7 @@ def _execute_notebooks(paths: list[Path], run_dir: Path, cwd: Path) -> dict[str,
     S3JAX_RUN set: {name: the executed notebook, or the exception its cells raised}.
     The user namespace is reset between notebooks, so each must define what it uses;
     what the kernel keeps is what a user's does too: imported modules and jit caches
-    (one kernel, not four: 92 CPU-s for the notebook tests against 112, 2-core CPU)."""
+    (one kernel, not four: 85 CPU-s for the notebook tests against 112, 2-core CPU)."""
     import nbformat
     from nbclient import NotebookClient
 
