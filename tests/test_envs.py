@@ -24,14 +24,20 @@ MJX_C_TOL_CONTACT = 5e-2  # ant qpos, 2 control steps through the first floor im
 MJX_C_TOL_BLOCK = 2.5e-2  # block qpos: 2 geom margins (0.02)
 
 
+# The envs whose MJX step the dragged-ant tests run for 1,200 steps: theirs is compiled
+# with XLA's optimisations (AntFall, 4 envs, 2-core CPU, 2026-12-20: 28 s to compile,
+# 17.5 ms a step, against 17 s and 46 ms); AntMaze's runs a few dozen steps.
+DRAGGED = ("antpush", "antfall")
+
+
 class Compiled:
-    """An env with its jitted vmapped reset and step (compiled once per module), the
-    step with XLA's optimisations: the dragged-ant tests run 1,200 steps of it."""
+    """An env with its jitted vmapped reset and step (compiled once per module)."""
 
     def __init__(self, name: str):
         self.env = envs_mjx.make(name)
         self.reset = jax.jit(jax.vmap(self.env.reset))
-        self.step = jax.jit(jax.vmap(self.env.step), compiler_options=OPTIMISED)
+        options = OPTIMISED if name in DRAGGED else None
+        self.step = jax.jit(jax.vmap(self.env.step), compiler_options=options)
 
 
 @pytest.fixture(scope="module", params=ANTS)

@@ -314,7 +314,8 @@ def test_bad_hyper_and_env_are_rejected():
 def test_hierarchy_learns_pointmaze(tmp_path):
     """S3 on PointMaze reaches the goal far more often than an untrained policy: seeds
     0-2 scored any-step success 0 untrained and 1.0 from the first epoch of 3,200 steps
-    on (measured 2026-12-17; 4 epochs keep the CPU suite short)."""
+    on (measured 2026-12-17; 4 epochs keep the CPU suite short). One checkpoint, the
+    last: a save took 1.25 s of the test's 46 (2-core CPU, 2026-12-20)."""
     config = dataclasses.replace(
         TINY, total_env_steps=4 * 50 * 16 * 4, num_envs=16, episodes_per_epoch=4, hidden=(64, 64),
         batch_size=64, worker_updates_per_step=0.25, manager_updates_per_step=1.0,
@@ -322,7 +323,7 @@ def test_hierarchy_learns_pointmaze(tmp_path):
     )
     hypers = [algorithm_hyper("s3")]
     result = run_population(config, hypers, [0], ["s3-s0"], run_dir=tmp_path / "run",
-                            quiet=True, tensorboard=False)
+                            quiet=True, tensorboard=False, checkpoint_every=4)
     first = result.history[0]
     evals = [h["eval/success_any"][0] for h in result.history if "eval/success_any" in h]
     assert len(evals) == 4
