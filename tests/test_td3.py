@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import pytest
 
 from s3jax.td3 import (
     TD3Batch,
@@ -298,6 +299,7 @@ def test_vmap_over_hyperparameters_matches_unvmapped():
         assert jnp.abs(flat[i] - flat[j]).max() > 1e-3
 
 
+@pytest.mark.slow  # 12-20 s: a benchmark tool's two programs, run with it on the GPU
 def test_bench_actor_turn_times_both_variants(monkeypatch, capsys):
     """``experiments/bench_actor_turn.py`` runs both programs and prints a row for each
     (its ``main``, in this process: a second interpreter would compete with the other

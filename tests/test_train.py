@@ -88,6 +88,7 @@ def test_the_epochs_learning_steps_are_exposed_and_each_moves_its_own_level(popu
     assert np.isfinite(float(nll))
 
 
+@pytest.mark.slow  # 19-29 s in the suite: its own program, for a speed setting no sweep uses
 def test_unrolled_update_scans_make_the_same_updates(population):
     """``update_unroll`` is a speed setting: unrolled 4 steps a loop trip (the periods'
     step counts, 20 and 2, are not multiples of it), each learning step moves the
@@ -110,6 +111,7 @@ def test_unrolled_update_scans_make_the_same_updates(population):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.slow  # 12 s: a benchmark tool's programs, run with it on the GPU
 def test_bench_parts_time_every_piece_of_the_epoch(population):
     """``experiments/bench_train.py --parts`` on the CPU: every part compiles and runs."""
     from experiments import bench_train as bench
