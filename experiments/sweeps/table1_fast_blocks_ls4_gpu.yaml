@@ -6,8 +6,9 @@
 # 15-member block-task row needs about 40 device minutes (table1_fast_blocks_rk4_gpu.yaml).
 # Line search 4 moves MJX's ants no further from 10/10 than a 1e-6 nudge of the start
 # does (envs_mjx/README.md, "MJX's line search is a fixed cost") and ran AntFall's
-# physics 1.53x as fast on an H200: AntPush's 15-member epoch took 30.3 s there, about
-# 23 minutes for a 5M row with its evaluations and compile (docs/results.md).
+# physics 1.53x as fast on an H200: AntPush's 5M row ran there in three back-to-back
+# calls (2026-12-20: epoch 30.7 s, 1,541 s of run, 1,738 of the session's 1,800 device
+# seconds with the machine's start; docs/results.md, "AntPush to 5M steps").
 # Back-to-back calls (each resumes the last one's checkpoint on the warm machine):
 #   SWEEP=experiments/sweeps/table1_fast_blocks_ls4_gpu.yaml NAME=fast-ls4 BUFFERS=1 \
 #     RESUME=auto bash experiments/gpu_rows.sh antpush 545
