@@ -205,8 +205,11 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
     where the record keeps the torso's up axis, the share that ended on their backs; and
     of all episodes, the share that turned over at some step, the median step of the
     first turn, and the share of first turns within ``BLOCK_NEAR`` of a block's start
-    (None where the maze has no block)."""
+    (None where the maze has no block); and the share of all episodes whose torso was at
+    some step inside a block's starting cell, which it can only enter once the block
+    has been pushed out of it (None where the maze has no block)."""
     import envs_mjx  # here, not at the top: the tables need MJX only for this
+    from envs_mjx.layouts import S
 
     run = read_config(run_dir)
     env = envs_mjx.make(run["config"]["env"], **dict(recorded_env_overrides(run)))
@@ -226,6 +229,11 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
     to_goal = goal - final
     cos = np.sum(subgoal * to_goal, -1) / np.maximum(
         np.linalg.norm(subgoal, axis=-1) * np.linalg.norm(to_goal, axis=-1), 1e-9)
+    layout = getattr(env, "layout", None)
+    centres = (np.array([layout.cell_centre(*b.cell) for b in layout.blocks]).reshape(-1, 2)
+               if layout else np.zeros((0, 2)))
+    entered = (np.all(np.abs(pos[..., None, :2] - centres) < S / 2, -1).any((-1, -2))
+               if len(centres) else None)  # [members, episodes]
     flipped = None  # records from before the torso's up axis was kept
     if "upright" in record:
         down = np.asarray(record["upright"]) < 0  # [members, episodes, T]
@@ -233,8 +241,6 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
         turned = down.any(-1)
         first = np.argmax(down, -1)
         at_turn = np.take_along_axis(pos[..., :2], first[..., None, None], axis=2)[:, :, 0]
-        layout = getattr(env, "layout", None)
-        centres = np.array([layout.cell_centre(*b.cell) for b in layout.blocks]) if layout else np.zeros((0, 2))
         by_block = (np.linalg.norm(at_turn[:, :, None] - centres, axis=-1).min(-1) < BLOCK_NEAR
                     if len(centres) else None)
     out: dict[str, dict] = {}
@@ -250,6 +256,7 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
             "towards_goal": float(np.mean(cos[m][st] > 0.5)) if st.any() else math.nan,
             "flipped": (float(np.mean(flipped[m][st])) if flipped is not None and st.any()
                         else math.nan),
+            "entered_block_cell": None if entered is None else float(np.mean(entered[m])),
         }
         if flipped is not None:
             tm = turned[m]
@@ -270,7 +277,8 @@ def failures(run_dirs: Iterable[str | Path]) -> str:
     head = ["Task", "run", "epoch", "algorithm", "failed episodes", "of which stalled",
             "stopped at step (median)", "travel before (median)",
             "last subgoal towards the goal", "on its back",
-            "episodes that turn over", "first turn: step (median)", "first turn by the block"]
+            "episodes that turn over", "first turn: step (median)", "first turn by the block",
+            "entered the block's starting cell"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run_dir in run_dirs:
         epochs = eval_record_epochs(run_dir)
@@ -289,5 +297,7 @@ def failures(run_dirs: Iterable[str | Path]) -> str:
                 _percent(f.get("turned", math.nan)), _num(f.get("turn_step", math.nan), ".0f"),
                 ("not recorded" if "turned" not in f else "no block" if f["turn_by_block"] is None
                  else _percent(f["turn_by_block"]) if f["turned"] else ""),
+                ("no block" if f["entered_block_cell"] is None
+                 else _percent(f["entered_block_cell"])),
             ]) + " |")
     return "\n".join(lines) + "\n"

@@ -545,15 +545,18 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     got = tables.failure_modes(run)
     assert got["s3"] == {"episodes": 6, "failed": 4, "stalled": 2, "stall_step": 4.0,
                          "stall_travel": 1.0, "towards_goal": 1.0, "flipped": 0.5,
-                         "turned": 1 / 6, "turn_step": 30.0, "turn_by_block": None}
+                         "turned": 1 / 6, "turn_step": 30.0, "turn_by_block": None,
+                         "entered_block_cell": None}
     assert got["hrac"]["towards_goal"] == 0.0 and got["hrac"]["flipped"] == 0.0
     assert got["hrac"]["turned"] == 0.0 and np.isnan(got["hrac"]["turn_step"])
     rows = [_cells(line) for line in tables.failures([run]).splitlines()[2:]]
     assert [r[3:] for r in rows] == [
-        ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %", "0 %", "", "no block"],
-        ["s3", "4 / 6", "2 (50 %)", "4", "1.0", "100 %", "50 %", "17 %", "30", "no block"],
+        ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %", "0 %", "", "no block", "no block"],
+        ["s3", "4 / 6", "2 (50 %)", "4", "1.0", "100 %", "50 %", "17 %", "30", "no block", "no block"],
     ]
-    # In AntPush (block at (0, 8)): a turn at (0, 5) is by the block, one at (10, 10) not.
+    # In AntPush (block at (0, 8), its cell |x| < 4, 4 < y < 12): a turn at (0, 5) is by
+    # the block, one at (10, 10) not; (0, 5) lies in the block's cell, (10, 10) and the
+    # start (0, 0) do not.
     pushed = _rewrite_success(run_dir, tmp_path / "pushed", {}, env="antpush")
     at = np.zeros((4, 3, t, 2))
     at[0, 0], at[1, 0] = (0.0, 5.0), (10.0, 10.0)
@@ -564,7 +567,9 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
              positions=at.astype(np.float16), subgoals=subgoals, upright=turns)
     s3 = tables.failure_modes(pushed)["s3"]
     assert (s3["turned"], s3["turn_step"], s3["turn_by_block"]) == (2 / 6, 15.0, 0.5)
-    assert _cells(tables.failures([pushed]).splitlines()[-1])[-3:] == ["33 %", "15", "50 %"]
+    assert s3["entered_block_cell"] == 1 / 6
+    assert tables.failure_modes(pushed)["hrac"]["entered_block_cell"] == 0.0
+    assert _cells(tables.failures([pushed]).splitlines()[-1])[-4:] == ["33 %", "15", "50 %", "17 %"]
     np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
              positions=positions.astype(np.float16), subgoals=subgoals)  # an older record
-    assert _cells(tables.failures([run]).splitlines()[2])[-1] == "not recorded"
+    assert _cells(tables.failures([run]).splitlines()[2])[-2] == "not recorded"
