@@ -136,9 +136,9 @@ def test_gpu_rows_flags(tmp_path):
     out.mkdir()
     (tmp_path / "runs" / "task-t" / "checkpoints" / "latest" / "3").mkdir(parents=True)
 
-    def call(resume: str, mode: str = "sequential") -> dict[str, list[str]]:
+    def call(resume: str, mode: str = "sequential", manager_steps: str = "") -> dict[str, list[str]]:
         env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": "echo", "NAME": "t",
-               "RESUME": resume}
+               "RESUME": resume, "MANAGER_STEPS": manager_steps}
         proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_rows.sh"),
                                "task other@10", "100", mode], cwd=tmp_path, env=env,
                               capture_output=True, text=True, timeout=60)
@@ -167,6 +167,12 @@ def test_gpu_rows_flags(tmp_path):
     assert value(task, "--time-budget-s") == value(other, "--time-budget-s") == "50"
     concurrent = call("", "concurrent")
     assert [value(c, "--time-budget-s") for c in concurrent.values()] == ["100", "100"]
+    # MANAGER_STEPS sizes a TASK@C job's manager buffer to ceil(N / C), at most 200,000
+    for steps, size in (("1000000", 100_000), ("1000001", 100_001), ("5000000", 200_000)):
+        sized = call("", manager_steps=steps)
+        assert "config.manager_buffer_size" not in " ".join(sized["task-t"])  # no @C
+        sets = [a for a in sized["other-t-c10"] if a.startswith("config.manager_buffer")]
+        assert sets == [f"config.manager_buffer_size={size}"]
 
 
 def run_probe(tmp_path: Path, fake_python: str, script: str = "gpu_physics_probe.sh",
