@@ -2,6 +2,7 @@
 
     python experiments/table1.py runs/antmaze-table1 runs/antpush-table1 [--out table1.md]
     python experiments/table1.py runs/antmaze-fast5m --failures
+    python experiments/table1.py runs/antmaze-shaping --turns
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
@@ -11,7 +12,8 @@ provenance row (card, date, compile, epoch and evaluation times, env steps/s) fr
 task's runs that split one population by algorithm (the same config and physics,
 evaluated last at the same env steps), e.g. a row run one algorithm per device session.
 ``--failures`` adds, per run and algorithm, how the failed episodes of its last
-evaluation record fail.
+evaluation record fail; ``--turns`` where and under which subgoals its ants first
+turn over, beside the base rates.
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--failures", action="store_true",
                         help="also how each run's failed evaluation episodes fail, from its "
                              "last evaluation record")
+    parser.add_argument("--turns", action="store_true",
+                        help="also where the evaluation ants first turn over and under "
+                             "which subgoals, against base rates (Ant tasks)")
     parser.add_argument("--merge", action="store_true",
                         help="one row per task from runs that split its population by "
                              "algorithm (same config, physics and last evaluated step)")
@@ -42,6 +47,8 @@ def main(argv: list[str] | None = None) -> str:
                 f"{tables.provenance(args.runs)}")
         if args.failures:
             text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs)}"
+        if args.turns:
+            text += f"\nFirst turns over:\n\n{tables.turns(args.runs)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

@@ -195,6 +195,11 @@ STALL_STEPS, STALL_DISTANCE = 100, 0.1
 # A flip "by the block": the torso within this distance of a block's starting centre
 # (blocks are a cell, 8, wide: within about 2 of its faces before it moved).
 BLOCK_NEAR = 6.0
+# What an ant was doing when it first turned over (:func:`turn_context`): its torso within
+# WALL_NEAR of a wall cell puts its legs (about 0.8 from the torso's centre) on the wall;
+# a relative subgoal further than FAR_SUBGOAL is six times what a walking ant covers in
+# a period of c = 10 steps.
+WALL_NEAR, FAR_SUBGOAL = 1.0, 6.0
 
 
 def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
@@ -301,3 +306,86 @@ def failures(run_dirs: Iterable[str | Path]) -> str:
                  else _percent(f["entered_block_cell"])),
             ]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
+    """What the evaluation ants of a record were doing when they first turned over, per
+    algorithm, each beside its base rate, so that a cause shows as a ratio:
+
+    * ``turn_near_wall``: the share of first turns with the torso within ``WALL_NEAR`` of
+      a wall cell, against ``upright_near_wall``, the share of all steps before any turn
+      (the ant upright) spent there;
+    * ``far_periods``: the share of the periods begun upright whose relative subgoal is
+      further than ``FAR_SUBGOAL``; ``turn_if_far`` and ``turn_if_near``: the share of
+      such periods and of the others in which the ant first turns over; ``turns_far``:
+      the share of first turns that happen in a far subgoal's period.
+
+    Needs a record with the torso's up axis and a maze layout (the Ant tasks)."""
+    from envs_mjx.layouts import LAYOUTS, S, WALL  # the grids alone, no MJX model
+
+    layout = LAYOUTS.get(read_config(run_dir)["config"]["env"])
+    record = read_eval_record(run_dir, epoch)
+    if layout is None or "upright" not in record:
+        raise ValueError(f"{run_dir}: turn_context needs an Ant task's record with the "
+                         "torso's up axis ('upright')")
+    pos = record["positions"].astype(np.float64)[..., :2]  # [members, episodes, T, 2]
+    walls = np.array([layout.cell_centre(*cell) for cell in layout.cells_of(WALL)])
+    gap = np.maximum(np.abs(pos[..., None, :] - walls) - S / 2, 0.0)
+    wall_distance = np.linalg.norm(gap, axis=-1).min(-1)  # [members, episodes, T]
+    down = np.asarray(record["upright"]) < 0
+    turned, first = down.any(-1), np.argmax(down, -1)
+    upright = np.cumsum(down, -1) == 0  # before the first turn
+    near_at_turn = np.take_along_axis(wall_distance, first[..., None], -1)[..., 0] < WALL_NEAR
+    subgoal = np.linalg.norm(record["subgoals"][..., :2].astype(np.float64), axis=-1)
+    periods = subgoal.shape[-1]
+    c = pos.shape[2] // periods
+    # upright until the period's first step (its subgoal was chosen from an upright ant)
+    begun_upright = (first[..., None] >= c * np.arange(periods)) | ~turned[..., None]
+    far = subgoal > FAR_SUBGOAL
+    turn_in = turned[..., None] & (first[..., None] // c == np.arange(periods))
+    labels = [str(x) for x in record["labels"]]
+    out: dict[str, dict] = {}
+
+    def share(x, where) -> float:
+        return float(np.mean(x[where])) if where.any() else math.nan
+
+    for algo in sorted({algorithm_of(label) for label in labels}):
+        m = np.array([algorithm_of(label) == algo for label in labels])
+        tm, um, pm = turned[m], upright[m], begun_upright[m]
+        out[algo] = {
+            "episodes": int(tm.size), "turned": float(np.mean(tm)),
+            "turn_near_wall": share(near_at_turn[m], tm),
+            "upright_near_wall": share(wall_distance[m] < WALL_NEAR, um),
+            "far_periods": share(far[m], pm),
+            "turn_if_far": share(turn_in[m], pm & far[m]),
+            "turn_if_near": share(turn_in[m], pm & ~far[m]),
+            "turns_far": share((turn_in[m] & far[m]).any(-1), tm),
+        }
+    return out
+
+
+def turns(run_dirs: Iterable[str | Path]) -> str:
+    """Markdown rows of :func:`turn_context` at each run's last evaluation record."""
+    head = ["Task", "run", "epoch", "algorithm", "episodes that turn over",
+            f"first turn within {WALL_NEAR:g} of a wall", f"upright steps within {WALL_NEAR:g}",
+            f"periods with a subgoal beyond {FAR_SUBGOAL:g}", "turn in such a period",
+            "turn in another period", "first turns in such a period"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for run_dir in run_dirs:
+        epochs = eval_record_epochs(run_dir)
+        if not epochs:
+            raise FileNotFoundError(f"no evaluation records under {run_dir}/eval")
+        env = read_config(run_dir)["config"]["env"]
+        for algo, t in turn_context(run_dir, epochs[-1]).items():
+            lines.append("| " + " | ".join([
+                TASKS.get(env, env), Path(run_dir).name, str(epochs[-1]), algo,
+                *(_share(t[k], 0) for k in ("turned", "turn_near_wall", "upright_near_wall")),
+                *(_share(t[k], 1) for k in ("far_periods", "turn_if_far", "turn_if_near")),
+                _share(t["turns_far"], 0),
+            ]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _share(share: float, decimals: int) -> str:
+    """A percentage, or "none" where there was nothing to count (no turn, no such period)."""
+    return f"{share * 100:.{decimals}f} %" if math.isfinite(share) else "none"

@@ -573,3 +573,42 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
              positions=positions.astype(np.float16), subgoals=subgoals)  # an older record
     assert _cells(tables.failures([run]).splitlines()[2])[-2] == "not recorded"
+
+
+def test_turn_context_sets_each_first_turn_beside_its_base_rate(run_dir, tmp_path):
+    """A hand-made AntMaze record (50 steps, c = 5): per S3 member one ant stays upright
+    at the start (0, 0), 4 from every wall; one stands 0.5 from the south wall and turns
+    over at step 22, in the one period whose subgoal (7, 0) is beyond FAR_SUBGOAL; one
+    turns over at (0, 0) at step 40, the first step of its period. The HRAC members'
+    ants stay upright. Every share is then a count of steps or periods."""
+    from s3jax import tables
+
+    run = _rewrite_success(run_dir, tmp_path / "maze", {}, env="antmaze")
+    t, c = 50, 5
+    positions = np.zeros((4, 3, t, 2))
+    positions[:2, 1, :, 1] = -3.5  # the south wall's face is at y = -4
+    upright = np.ones((4, 3, t))
+    upright[:2, 1, 22:] = upright[:2, 2, 40:] = -1.0
+    subgoals = np.tile(np.array([1.0, 0.0]), (4, 3, t // c, 1))
+    subgoals[:2, 1, 4] = (7.0, 0.0)  # period 4: steps 20-24
+    (run / "eval").mkdir()
+    np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
+             positions=positions.astype(np.float16), subgoals=subgoals, upright=upright)
+    got = tables.turn_context(run)
+    # upright steps: 50 + 22 + 40, the 22 by the wall; periods begun upright: 10 + 5 + 9
+    assert got["s3"] == pytest.approx({
+        "episodes": 6, "turned": 2 / 3, "turn_near_wall": 0.5, "upright_near_wall": 22 / 112,
+        "far_periods": 1 / 24, "turn_if_far": 1.0, "turn_if_near": 1 / 23, "turns_far": 0.5})
+    hrac = got["hrac"]
+    assert (hrac["turned"], hrac["upright_near_wall"], hrac["far_periods"],
+            hrac["turn_if_near"]) == (0.0, 0.0, 0.0, 0.0)
+    assert all(np.isnan(hrac[k]) for k in ("turn_near_wall", "turn_if_far", "turns_far"))
+    rows = [_cells(line) for line in tables.turns([run]).splitlines()[2:]]
+    assert [r[3:] for r in rows] == [
+        ["hrac", "0 %", "none", "0 %", "0.0 %", "none", "0.0 %", "none"],
+        ["s3", "67 %", "50 %", "20 %", "4.2 %", "100.0 %", "4.3 %", "50 %"],
+    ]
+    np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
+             positions=positions.astype(np.float16), subgoals=subgoals)  # no up axis
+    with pytest.raises(ValueError, match="up axis"):
+        tables.turn_context(run)
