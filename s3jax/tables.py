@@ -321,7 +321,7 @@ def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dic
       the share of first turns that happen in a far subgoal's period.
 
     Needs a record with the torso's up axis and a maze layout (the Ant tasks)."""
-    from envs_mjx.layouts import LAYOUTS, S, WALL  # the grids alone, no MJX model
+    from envs_mjx.layouts import LAYOUTS, WALL, S  # the grids alone, no MJX model
 
     layout = LAYOUTS.get(read_config(run_dir)["config"]["env"])
     record = read_eval_record(run_dir, epoch)
