@@ -277,35 +277,47 @@ def _percent(share: float) -> str:
     return f"{share * 100:.0f} %" if math.isfinite(share) else "not recorded"
 
 
-def failures(run_dirs: Iterable[str | Path]) -> str:
-    """Markdown rows of :func:`failure_modes` at each run's last evaluation record."""
-    head = ["Task", "run", "epoch", "algorithm", "failed episodes", "of which stalled",
-            "stopped at step (median)", "travel before (median)",
-            "last subgoal towards the goal", "on its back",
-            "episodes that turn over", "first turn: step (median)", "first turn by the block",
-            "entered the block's starting cell"]
+def _record_table(run_dirs: Iterable[str | Path], head: list[str], analyse, cells) -> str:
+    """Markdown: per run and algorithm, ``cells`` of what ``analyse(run_dir, epoch)`` says
+    of the run's last evaluation record, after its task, run, epoch and algorithm."""
+    head = ["Task", "run", "epoch", "algorithm", *head]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run_dir in run_dirs:
         epochs = eval_record_epochs(run_dir)
         if not epochs:
             raise FileNotFoundError(f"no evaluation records under {run_dir}/eval")
         env = read_config(run_dir)["config"]["env"]
-        for algo, f in failure_modes(run_dir, epochs[-1]).items():
-            share = f["stalled"] / f["failed"] if f["failed"] else math.nan
+        for algo, result in analyse(run_dir, epochs[-1]).items():
             lines.append("| " + " | ".join([
-                TASKS.get(env, env), Path(run_dir).name, str(epochs[-1]), algo,
-                f"{f['failed']} / {f['episodes']}",
-                f"{f['stalled']} ({_num(share * 100, '.0f')} %)" if f["failed"] else "0",
-                _num(f["stall_step"], ".0f"), _num(f["stall_travel"], ".1f"),
-                _num(f["towards_goal"] * 100, ".0f") + (" %" if math.isfinite(f["towards_goal"]) else ""),
-                _percent(f["flipped"]),
-                _percent(f.get("turned", math.nan)), _num(f.get("turn_step", math.nan), ".0f"),
-                ("not recorded" if "turned" not in f else "no block" if f["turn_by_block"] is None
-                 else _percent(f["turn_by_block"]) if f["turned"] else ""),
-                ("no block" if f["entered_block_cell"] is None
-                 else _percent(f["entered_block_cell"])),
+                TASKS.get(env, env), Path(run_dir).name, str(epochs[-1]), algo, *cells(result),
             ]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def failures(run_dirs: Iterable[str | Path]) -> str:
+    """Markdown rows of :func:`failure_modes` at each run's last evaluation record."""
+    head = ["failed episodes", "of which stalled",
+            "stopped at step (median)", "travel before (median)",
+            "last subgoal towards the goal", "on its back",
+            "episodes that turn over", "first turn: step (median)", "first turn by the block",
+            "entered the block's starting cell"]
+
+    def cells(f: dict) -> list[str]:
+        share = f["stalled"] / f["failed"] if f["failed"] else math.nan
+        return [
+            f"{f['failed']} / {f['episodes']}",
+            f"{f['stalled']} ({_num(share * 100, '.0f')} %)" if f["failed"] else "0",
+            _num(f["stall_step"], ".0f"), _num(f["stall_travel"], ".1f"),
+            _num(f["towards_goal"] * 100, ".0f") + (" %" if math.isfinite(f["towards_goal"]) else ""),
+            _percent(f["flipped"]),
+            _percent(f.get("turned", math.nan)), _num(f.get("turn_step", math.nan), ".0f"),
+            ("not recorded" if "turned" not in f else "no block" if f["turn_by_block"] is None
+             else _percent(f["turn_by_block"]) if f["turned"] else ""),
+            ("no block" if f["entered_block_cell"] is None
+             else _percent(f["entered_block_cell"])),
+        ]
+
+    return _record_table(run_dirs, head, failure_modes, cells)
 
 
 def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
@@ -366,24 +378,17 @@ def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dic
 
 def turns(run_dirs: Iterable[str | Path]) -> str:
     """Markdown rows of :func:`turn_context` at each run's last evaluation record."""
-    head = ["Task", "run", "epoch", "algorithm", "episodes that turn over",
+    head = ["episodes that turn over",
             f"first turn within {WALL_NEAR:g} of a wall", f"upright steps within {WALL_NEAR:g}",
             f"periods with a subgoal beyond {FAR_SUBGOAL:g}", "turn in such a period",
             "turn in another period", "first turns in such a period"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for run_dir in run_dirs:
-        epochs = eval_record_epochs(run_dir)
-        if not epochs:
-            raise FileNotFoundError(f"no evaluation records under {run_dir}/eval")
-        env = read_config(run_dir)["config"]["env"]
-        for algo, t in turn_context(run_dir, epochs[-1]).items():
-            lines.append("| " + " | ".join([
-                TASKS.get(env, env), Path(run_dir).name, str(epochs[-1]), algo,
-                *(_share(t[k], 0) for k in ("turned", "turn_near_wall", "upright_near_wall")),
+
+    def cells(t: dict) -> list[str]:
+        return [*(_share(t[k], 0) for k in ("turned", "turn_near_wall", "upright_near_wall")),
                 *(_share(t[k], 1) for k in ("far_periods", "turn_if_far", "turn_if_near")),
-                _share(t["turns_far"], 0),
-            ]) + " |")
-    return "\n".join(lines) + "\n"
+                _share(t["turns_far"], 0)]
+
+    return _record_table(run_dirs, head, turn_context, cells)
 
 
 def _share(share: float, decimals: int) -> str:
