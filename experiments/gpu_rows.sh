@@ -10,10 +10,10 @@
 # EXTRA holds more sweep.py arguments for every job, e.g.
 #   EXTRA="--set config.worker_updates_per_step=0.1 --set config.worker_batch_size=640"
 # (split on spaces: write a YAML value without them, e.g. {"iterations":4,"ls_iterations":8}).
-# MANAGER_STEPS=N gives each TASK@C job a manager buffer of ceil(N / C) transitions (at
-# most the default 200,000): a run of at most N env steps never fills it, so it trains as
-# with the default, and at c = 100 a member's buffer is 0.7 GiB instead of 2.9 (the
-# horizon study's checkpoints with buffers, docs/results.md "Horizon study").
+# MANAGER_STEPS=N cuts each job's manager buffer to the ceil(N / c) transitions a run of
+# N env steps stores (sweep.py --manager-buffer-steps): it trains as with the configured
+# buffer, and at c = 100 a member's is 0.7 GiB instead of 2.9 (the horizon study's
+# checkpoints with buffers, docs/results.md "Horizon study").
 # RESUME=1 continues each run from its checkpoint in runs/ (e.g. towards more --steps):
 # the device keeps ignored paths such as runs/ between calls while the machine stays
 # warm, so a row longer than one 10-minute call runs as back-to-back calls. BUFFERS=1
@@ -63,11 +63,8 @@ for job in $tasks; do
   run=$(run_name "$job")
   cmd=($py experiments/sweep.py --env "$task" --sweep "$sweep" --name "$run"
        --time-budget-s "$each" --checkpoint-every 1000
-       ${c:+--set config.manager_period=$c} ${EXTRA:-})
-  if [ -n "$c" ] && [ -n "${MANAGER_STEPS:-}" ]; then
-    size=$(( (MANAGER_STEPS + c - 1) / c )); [ "$size" -gt 200000 ] && size=200000
-    cmd+=(--set config.manager_buffer_size=$size)
-  fi
+       ${c:+--set config.manager_period=$c}
+       ${MANAGER_STEPS:+--manager-buffer-steps $MANAGER_STEPS} ${EXTRA:-})
   [ "${BUFFERS:-0}" = 1 ] || cmd+=(--no-buffers)
   case "${RESUME:-0}" in
     1) cmd+=(--resume) ;;

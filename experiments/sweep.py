@@ -16,7 +16,7 @@ from s3jax.checkpoint import read_record
 from s3jax.cli import trainer_summary
 from s3jax.config import TrainConfig
 from s3jax.run import run_population
-from s3jax.sweep import check_fits, load_sweep
+from s3jax.sweep import check_fits, load_sweep, size_manager_buffers
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--time-budget-s", type=float, default=None,
                    help="wall-clock seconds per compiled program (compile included): stop, "
                         "evaluate and checkpoint before it runs out; resume continues")
+    p.add_argument("--manager-buffer-steps", type=int, default=None, metavar="N",
+                   help="cut each program's manager buffer to the ceil(N / c) transitions "
+                        "a run of N env steps stores (same training for runs <= N)")
     p.add_argument("--no-buffers", action="store_true",
                    help="checkpoints without replay buffers (small; resume refills them)")
     a = p.parse_args(argv)
@@ -42,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         base = dataclasses.replace(base, total_env_steps=a.steps)
     try:
         populations = load_sweep(a.sweep, base, a.set)
+        if a.manager_buffer_steps is not None:
+            populations = size_manager_buffers(populations, a.manager_buffer_steps)
         needs = [check_fits(pop) for pop in populations]
     except (ValueError, MemoryError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

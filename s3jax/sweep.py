@@ -136,6 +136,25 @@ def apply_overrides(spec: dict, overrides: Sequence[str]) -> dict:
     return spec
 
 
+def size_manager_buffers(populations: Sequence[Population], steps: int) -> list[Population]:
+    """Each population's manager buffer cut to the ``ceil(steps / c)`` transitions a run
+    of ``steps`` env steps per member stores, never above its configured size.
+
+    Training is unchanged for runs of at most ``steps``: the smaller buffer never fills,
+    and ``replay_sample`` draws from the filled part alone. What shrinks is memory and a
+    checkpoint with buffers: at c = 100 the default 200,000 c-step sequences are 2.9 GiB
+    a member (AntMaze), 5M steps need 50,000 of them."""
+    if steps < 1:
+        raise ValueError(f"manager buffer steps must be >= 1, got {steps}")
+    out = []
+    for pop in populations:
+        c = pop.config.manager_period
+        size = min(pop.config.manager_buffer_size, -(-steps // c))
+        out.append(dataclasses.replace(
+            pop, config=dataclasses.replace(pop.config, manager_buffer_size=size)))
+    return out
+
+
 def estimate_bytes(population: Population) -> dict[str, int]:
     """Device bytes the population needs: train state (buffers included) and env states.
 

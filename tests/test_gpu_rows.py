@@ -60,6 +60,7 @@ def first_call(tmp_path_factory):
     env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": sys.executable,
            "SWEEP": str(sweep), "NAME": "t", "EXTRA": "--steps 1200",  # 3 epochs of 400
            "BUFFERS": "1",  # as the GPU rows run: a resume keeps its buffers and its program
+           "MANAGER_STEPS": "1200",  # the manager buffer: the run's 120 transitions, not 1,024
            "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run(
         ["bash", str(REPO / "experiments" / "gpu_rows.sh"), "pointmaze@10", "400", "concurrent"],
@@ -86,6 +87,7 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
     assert len(on_disk) == 3
     assert evals == [f"{run}/eval/{p.name}" for p in on_disk[-2:]]
     assert record["config"]["manager_period"] == 10  # from TASK@C
+    assert record["config"]["manager_buffer_size"] == 120  # from MANAGER_STEPS
     assert "1,200/1,200 steps" in log
     assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
 
@@ -167,12 +169,11 @@ def test_gpu_rows_flags(tmp_path):
     assert value(task, "--time-budget-s") == value(other, "--time-budget-s") == "50"
     concurrent = call("", "concurrent")
     assert [value(c, "--time-budget-s") for c in concurrent.values()] == ["100", "100"]
-    # MANAGER_STEPS sizes a TASK@C job's manager buffer to ceil(N / C), at most 200,000
-    for steps, size in (("1000000", 100_000), ("1000001", 100_001), ("5000000", 200_000)):
-        sized = call("", manager_steps=steps)
-        assert "config.manager_buffer_size" not in " ".join(sized["task-t"])  # no @C
-        sets = [a for a in sized["other-t-c10"] if a.startswith("config.manager_buffer")]
-        assert sets == [f"config.manager_buffer_size={size}"]
+    # MANAGER_STEPS reaches every job's sweep.py, which sizes the buffers
+    assert "--manager-buffer-steps" not in task + other
+    sized = call("", manager_steps="5000000")
+    assert value(sized["task-t"], "--manager-buffer-steps") == "5000000"
+    assert value(sized["other-t-c10"], "--manager-buffer-steps") == "5000000"
 
 
 def run_probe(tmp_path: Path, fake_python: str, script: str = "gpu_physics_probe.sh",

@@ -9,7 +9,14 @@ from pathlib import Path
 import pytest
 
 from s3jax.config import TrainConfig
-from s3jax.sweep import Population, check_fits, estimate_bytes, load_sweep, parse_sweep
+from s3jax.sweep import (
+    Population,
+    check_fits,
+    estimate_bytes,
+    load_sweep,
+    parse_sweep,
+    size_manager_buffers,
+)
 
 BASE = TrainConfig(env="pointmaze", num_envs=4, manager_period=5, worker_buffer_size=1000,
                    manager_buffer_size=100, batch_size=16, hidden=(8,), mdn_hidden=(8,),
@@ -39,6 +46,19 @@ def test_structural_settings_cannot_vary_but_c_splits_programs():
         parse_sweep({"algos": ["sac"]}, BASE)
     with pytest.raises(ValueError, match="unknown sweep key"):
         parse_sweep({"seed": [1]}, BASE)
+
+
+def test_manager_buffers_are_cut_to_what_a_run_stores_never_above_their_size():
+    """ceil(steps / c) transitions per program, capped by the configured size."""
+    pops = parse_sweep({"config": {"manager_period": [5, 10, 100],
+                                   "manager_buffer_size": 150_000}}, BASE)
+    sized = size_manager_buffers(pops, 5_000_001)
+    assert [p.config.manager_buffer_size for p in sized] == [150_000, 150_000, 50_001]
+    assert [p.config.manager_period for p in sized] == [5, 10, 100]
+    assert [p.labels for p in sized] == [p.labels for p in pops]
+    assert pops[2].config.manager_buffer_size == 150_000  # the inputs are left as they were
+    with pytest.raises(ValueError, match=">= 1"):
+        size_manager_buffers(pops, 0)
 
 
 class _TinyDevice:
