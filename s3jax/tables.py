@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -277,7 +277,9 @@ def _percent(share: float) -> str:
     return f"{share * 100:.0f} %" if math.isfinite(share) else "not recorded"
 
 
-def _record_table(run_dirs: Iterable[str | Path], head: list[str], analyse, cells) -> str:
+def _record_table(run_dirs: Iterable[str | Path], head: list[str],
+                  analyse: Callable[[str | Path, int], dict[str, dict]],
+                  cells: Callable[[dict], list[str]]) -> str:
     """Markdown: per run and algorithm, ``cells`` of what ``analyse(run_dir, epoch)`` says
     of the run's last evaluation record, after its task, run, epoch and algorithm."""
     head = ["Task", "run", "epoch", "algorithm", *head]
@@ -358,7 +360,7 @@ def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dic
     labels = [str(x) for x in record["labels"]]
     out: dict[str, dict] = {}
 
-    def share(x, where) -> float:
+    def share(x: np.ndarray, where: np.ndarray) -> float:
         return float(np.mean(x[where])) if where.any() else math.nan
 
     for algo in sorted({algorithm_of(label) for label in labels}):
