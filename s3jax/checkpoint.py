@@ -7,10 +7,13 @@ Layout under ``runs/<name>/``::
     checkpoints/latest/<epoch>/ the last ``keep`` epochs' full TrainState (population)
     checkpoints/best/<epoch>/   the best epoch by mean evaluation success
 
-A checkpoint holds the whole population ``TrainState``: parameters, optimiser
+A latest checkpoint holds the whole population ``TrainState``: parameters, optimiser
 states, target networks, MDN, adjacency matrix and embedding, RNG keys, counters and
 (unless ``save_buffers`` is off) the replay buffers; environments need no state since
-episodes align with epochs. Orbax writes into a temporary directory and renames it on
+episodes align with epochs. A best checkpoint holds all of it but the buffers: it is
+read to act and plot, never to resume, and a run's buffers are GBs that would otherwise
+be written twice at every evaluated save (runs before 2026-12-21 wrote them there too;
+they restore alike). Orbax writes into a temporary directory and renames it on
 commit, so a run killed during a save leaves the previous checkpoint loadable.
 """
 
@@ -128,20 +131,28 @@ class RunCheckpointer:
             ),
         )
 
-    def _payload(self, state):
-        if self.save_buffers:
-            return state
+    @staticmethod
+    def _without_buffers(state):
         return state.replace(worker_buffer=None, manager_buffer=None)
 
-    def payload_bytes(self, state) -> int:
-        """Bytes one checkpoint of ``state`` writes (buffers only with ``save_buffers``)."""
-        return int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(self._payload(state))))
+    def _payload(self, state, buffers: bool | None = None):
+        """``state`` as a checkpoint holds it: buffers only if ``buffers`` (default
+        ``save_buffers``)."""
+        buffers = self.save_buffers if buffers is None else buffers
+        return state if buffers else self._without_buffers(state)
+
+    def payload_bytes(self, state, best: bool = False) -> int:
+        """Bytes one checkpoint of ``state`` writes: a latest one (buffers only with
+        ``save_buffers``) or, with ``best``, a best one (never buffers)."""
+        payload = self._payload(state, buffers=False if best else None)
+        return int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(payload)))
 
     def save(self, epoch: int, state, success: float | None = None) -> None:
-        payload = self._payload(state)
-        self.latest.save(epoch, args=ocp.args.StandardSave(payload))
+        """Save ``state`` as the latest epoch and, with a finite ``success``, offer it
+        (without buffers) to the best manager, which keeps it if it beats the kept one."""
+        self.latest.save(epoch, args=ocp.args.StandardSave(self._payload(state)))
         if success is not None and np.isfinite(success):
-            self.best.save(epoch, args=ocp.args.StandardSave(payload),
+            self.best.save(epoch, args=ocp.args.StandardSave(self._without_buffers(state)),
                            metrics={"success": float(success)})
         self.latest.wait_until_finished()
         self.best.wait_until_finished()
@@ -149,8 +160,21 @@ class RunCheckpointer:
     def latest_epoch(self) -> int | None:
         return self.latest.latest_step()
 
-    def restore(self, template, epoch: int | None = None, best: bool = False):
-        """Restore into the structure of ``template`` (a population TrainState)."""
+    def restore(self, template, epoch: int | None = None, best: bool = False,
+                buffers: bool | None = None):
+        """Restore into the structure of ``template`` (a population TrainState).
+
+        ``buffers`` (default: a latest checkpoint's ``save_buffers``; never from a best
+        one) says whether to read the saved replay buffers; without them the result
+        holds ``template``'s buffers, or ``None`` where ``template`` is abstract (enough to
+        act: :func:`s3jax.load` reads no buffers).
+        """
+        if buffers is None:
+            buffers = self.save_buffers and not best
+        if buffers and (best or not self.save_buffers):
+            raise ValueError("this checkpoint holds no replay buffers to restore: "
+                             + ("best checkpoints never do" if best else
+                                "the run was saved with save_buffers off"))
         mngr = self.best if best else self.latest
         epoch = epoch if epoch is not None else (
             mngr.best_step() if best else mngr.latest_step()
@@ -163,10 +187,21 @@ class RunCheckpointer:
                 f"no checkpoint of epoch {epoch} under {mngr.directory}; kept epochs: "
                 f"{', '.join(map(str, kept)) or 'none'}"
             )
-        payload = self._payload(template)
+        payload = self._payload(template, buffers)
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, payload)
-        restored = mngr.restore(epoch, args=ocp.args.StandardRestore(abstract))
-        if not self.save_buffers and not isinstance(
+        if not buffers:
+            # A partial restore reads only the arrays named, so buffers saved in the
+            # checkpoint stay on disk (StandardRestore refuses a target without them;
+            # the manager's single item is "default").
+            restored = ocp.PyTreeCheckpointer().restore(
+                Path(mngr.directory) / str(epoch) / "default",
+                args=ocp.args.PyTreeRestore(
+                    item=abstract, partial_restore=True,
+                    restore_args=ocp.checkpoint_utils.construct_restore_args(abstract)),
+            )
+        else:
+            restored = mngr.restore(epoch, args=ocp.args.StandardRestore(abstract))
+        if not buffers and not isinstance(
             jax.tree.leaves(template.worker_buffer)[0], jax.ShapeDtypeStruct
         ):
             restored = restored.replace(

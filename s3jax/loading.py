@@ -79,10 +79,10 @@ def load(path: str | Path, member: int | str = 0, epoch: int | None = None,
         lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=device),
         jax.eval_shape(trainer.init_population, keys, hyper),
     )
-    ckpt = RunCheckpointer(path, save_buffers=_has_buffers(path))
-    epoch, state = ckpt.restore(template, epoch=epoch, best=best)
+    ckpt = RunCheckpointer(path)
+    # the replay buffers (GBs for a 15-member run) are not needed to act: not read
+    epoch, state = ckpt.restore(template, epoch=epoch, best=best, buffers=False)
     ckpt.close()
-    state = state.replace(worker_buffer=None, manager_buffer=None)  # not needed to act
     member_state = jax.tree.map(lambda x: x[index], state)
     agent = member_state.agent
 
@@ -101,9 +101,3 @@ def load(path: str | Path, member: int | str = 0, epoch: int | None = None,
                      trainer=trainer, state=member_state, manager=jax.jit(manager),
                      worker=jax.jit(worker), mdn=jax.jit(mdn))
 
-
-def _has_buffers(path: Path) -> bool:
-    import json
-
-    record = json.loads((path / "config.json").read_text())
-    return bool(record.get("save_buffers", True))

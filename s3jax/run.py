@@ -137,7 +137,9 @@ def run_population(
     if run_dir is not None:
         run_dir = Path(run_dir)
         ckpt = RunCheckpointer(run_dir, keep=keep_checkpoints, save_buffers=save_buffers)
-        clock.save_prior_s = save_time_prior(ckpt.payload_bytes(state), _previous_save_s(run_dir))
+        clock.save_prior_s = save_time_prior(
+            ckpt.payload_bytes(state) + ckpt.payload_bytes(state, best=True),
+            _previous_save_s(run_dir))
         if resume:
             last = ckpt.latest_epoch()
             if last is None:
@@ -337,18 +339,19 @@ class _Clock:
 
 
 # Checkpoint write speed on the device's disk: 20.7 s for the 15-member AntMaze state
-# with its replay buffers, 5.97 GiB written twice (latest and best), H100 machine,
-# 2026-12-14. Until a call has timed its own first save, it budgets by this.
+# with its replay buffers, 5.97 GiB written twice (latest and best, both with buffers
+# then), H100 machine, 2026-12-14. Until a call has timed its own first save, it
+# budgets by this.
 SAVE_S_PER_GIB = 1.75
 
 
-def save_time_prior(payload_bytes: int, previous_s: float | None = None) -> float:
+def save_time_prior(save_bytes: int, previous_s: float | None = None) -> float:
     """Seconds to budget for a checkpoint write not yet timed in this call: the last call's
-    median if the run recorded one, else the payload at :data:`SAVE_S_PER_GIB`, twice
-    (an evaluated epoch is also saved as the best); at least 5 s."""
+    median if the run recorded one, else ``save_bytes`` (what an evaluated epoch writes:
+    its latest checkpoint and its best one) at :data:`SAVE_S_PER_GIB`; at least 5 s."""
     if previous_s is not None:
         return max(5.0, previous_s)
-    return max(5.0, 2 * SAVE_S_PER_GIB * payload_bytes / 2**30)
+    return max(5.0, SAVE_S_PER_GIB * save_bytes / 2**30)
 
 
 def _previous_save_s(run_dir: Path) -> float | None:

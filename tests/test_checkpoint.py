@@ -22,6 +22,7 @@ from types import SimpleNamespace
 import _subprocess_run as helper  # tests/ is on sys.path (pytest's default import mode)
 import jax
 import numpy as np
+import orbax.checkpoint as ocp
 import pytest
 
 import s3jax
@@ -232,14 +233,14 @@ def test_time_budget_counts_a_large_checkpoint_before_timing_one():
     or from the run's last call."""
     from s3jax.run import SAVE_S_PER_GIB, _Clock, save_time_prior
 
-    six_gib = 6 * 2**30
-    assert save_time_prior(six_gib) == pytest.approx(2 * 6 * SAVE_S_PER_GIB)  # latest + best
+    twelve_gib = 12 * 2**30  # what that run's evaluated saves wrote (latest and best)
+    assert save_time_prior(twelve_gib) == pytest.approx(12 * SAVE_S_PER_GIB)
     assert save_time_prior(2**20) == 5.0  # small checkpoints keep the 5 s floor
-    assert save_time_prior(six_gib, previous_s=30.0) == 30.0  # the last call's median wins
+    assert save_time_prior(twelve_gib, previous_s=30.0) == 30.0  # the last call's median wins
     # 400 s in, 10 s epochs and evaluations: room for 5 s saves, not for 21 s ones
     clock = _Clock(450.0, start=time.time() - 400.0, epochs=[10.0], evals=[10.0])
     assert not clock.must_stop()
-    clock.save_prior_s = save_time_prior(six_gib)
+    clock.save_prior_s = save_time_prior(twelve_gib)
     assert clock.must_stop()
     clock.saves.append(2.0)  # once this call timed a save, that is the estimate
     assert not clock.must_stop()
@@ -255,6 +256,7 @@ def test_checkpoint_payload_bytes_are_what_a_save_writes(full, tmp_path):
     without = RunCheckpointer(tmp_path / "b", save_buffers=False)
     assert with_buffers.payload_bytes(state) == every
     assert without.payload_bytes(state) == every - buffers > 0
+    assert with_buffers.payload_bytes(state, best=True) == every - buffers  # never buffers
     written = {}
     for name, ckpt in (("a", with_buffers), ("b", without)):
         ckpt.save(0, state)
@@ -460,6 +462,36 @@ def test_load_selects_members_by_index_and_label(full):
 def test_load_of_an_epoch_not_kept_names_the_kept_ones(full):
     with pytest.raises(FileNotFoundError, match=r"no checkpoint of epoch 7 .*kept epochs: 0, 1, 2"):
         s3jax.load(full.run_dir, epoch=7)
+
+
+def test_best_checkpoints_hold_no_buffers_and_load_alike(full):
+    """The best manager keeps everything but the replay buffers (it is read to act and
+    plot, never to resume, and buffers are GBs): its epoch loads the same member as the
+    latest checkpoint of that epoch, a concrete template keeps its own buffers, and
+    asking a best checkpoint for buffers is refused."""
+    ckpt = RunCheckpointer(full.run_dir)
+    epoch = ckpt.best.best_step()
+    assert epoch in ckpt.latest.all_steps()
+    saved = {name: ocp.PyTreeCheckpointer().metadata(
+        full.run_dir / "checkpoints" / name / str(epoch) / "default").item_metadata.tree
+        for name in ("best", "latest")}
+    assert saved["best"]["worker_buffer"] is None
+    assert saved["latest"]["worker_buffer"] is not None
+    restored_epoch, abstract = ckpt.restore(full.abstract, best=True)
+    assert restored_epoch == epoch
+    assert abstract.worker_buffer is None and abstract.manager_buffer is None
+    _, concrete = ckpt.restore(full.result.state, best=True)
+    assert concrete.worker_buffer is full.result.state.worker_buffer
+    with pytest.raises(ValueError, match="best checkpoints never do"):
+        ckpt.restore(full.abstract, best=True, buffers=True)
+    ckpt.close()
+    best = s3jax.load(full.run_dir, member=1, best=True)
+    latest = s3jax.load(full.run_dir, member=1, epoch=epoch)
+    assert best.epoch == latest.epoch == epoch
+    got, want = helper.flat_leaves(best.state), helper.flat_leaves(latest.state)
+    assert got.keys() == want.keys() and any("actor_params" in k for k in want)
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
 
 
 def test_resuming_a_complete_run_trains_nothing_and_keeps_its_record(full, tmp_path, capsys):
