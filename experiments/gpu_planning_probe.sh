@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# One short device call for what the next rows' planning lacks (docs/benchmarks.md,
+# "Still to measure on a GPU"), the most needed first, so a call cut short still
+# reports what it reached:
+#   1. AntFall's 15-member epoch at line search 4, the reduced setting (its 5M row's
+#      cost; AntPush's is 30.7 s on an H200);
+#   2. checkpoint writes and reads on the device's disk, 15 members at the reduced
+#      AntMaze setting, buffers full of noise (experiments/bench_checkpoint.py);
+#   3. one algorithm's 5-member AntFall epoch at RK4 with line search 4 (the block rows
+#      at RK4, split by algorithm); its compile and first epoch took more than 150 s.
+#
+#   bash experiments/gpu_planning_probe.sh      # on the device (carry [".whl"]), ~8 min
+#   MEMBERS=1 RK4_MEMBERS=1 NUM_ENVS=4 SEEDS="[0]" bash experiments/gpu_planning_probe.sh  # CPU smoke run
+#
+# Each step has its own timeout (T1, T2, T3 seconds); the tables go to $OUT.
+set -u
+out=${OUT:-/tmp}
+members=${MEMBERS:-15}
+rk4_members=${RK4_MEMBERS:-5}
+num_envs=${NUM_ENVS:-256}
+seeds=${SEEDS:-[0,1,2,3,4]}
+source "$(dirname "${BASH_SOURCE[0]}")/device_setup.sh"  # the wheels, py, unbuffered output
+command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name --format=csv,noheader
+date -u
+reduced=(--envs antfall --num-envs "$num_envs" --worker-utd 0.1 --set worker_batch_size=640
+         --set manager_updates_per_step=0.5 --set mdn_updates_per_step=0.5)
+echo "== 1. AntFall epoch, $members members, line search 4"
+timeout "${T1:-200}" $py experiments/bench_train.py "${reduced[@]}" --members "$members" \
+  --set 'env_overrides={ls_iterations: 4}' --out "$out/antfall_ls4.md" 2>&1 | grep -E "^antfall|physics|Error"
+echo "== 2. checkpoint writes and reads, AntMaze, seeds $seeds of each algorithm"
+timeout "${T2:-150}" $py experiments/bench_checkpoint.py --env antmaze \
+  --sweep experiments/sweeps/table1_fast_gpu.yaml --set "seeds=$seeds" \
+  --set "config.num_envs=$num_envs" --repeats 2 --out "$out/checkpoint.md" 2>&1 | grep -E "^\||Error" | awk '!seen[$0]++'
+echo "== 3. AntFall epoch, $rk4_members members, RK4, line search 4"
+timeout "${T3:-240}" $py experiments/bench_train.py "${reduced[@]}" --members "$rk4_members" \
+  --set 'env_overrides={integrator: rk4, ls_iterations: 4}' --out "$out/antfall_rk4_ls4.md" \
+  2>&1 | grep -E "^antfall|physics|Error"
+date -u
