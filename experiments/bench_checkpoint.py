@@ -46,10 +46,18 @@ def gib(tree) -> float:
     return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(tree)) / 2**30
 
 
-def timed_s(fn) -> float:
+def timed_s(fn, *args, **kwargs) -> float:
     t0 = time.perf_counter()
-    jax.block_until_ready(fn())
+    jax.block_until_ready(fn(*args, **kwargs))
     return time.perf_counter() - t0
+
+
+def save_with_buffers_in_both(ckpt: RunCheckpointer, state) -> None:
+    """An evaluated save as runs before 2026-12-21 wrote it: the whole state twice."""
+    ckpt.latest.save(0, args=ocp.args.StandardSave(state))
+    ckpt.best.save(0, args=ocp.args.StandardSave(state), metrics={"success": 0.5})
+    ckpt.latest.wait_until_finished()
+    ckpt.best.wait_until_finished()
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -89,29 +97,17 @@ def main(argv: list[str] | None = None) -> str:
 
     try:
         for trial in range(a.repeats):
-            run = root / f"now-{trial}"
-            ckpt = RunCheckpointer(run)
+            now, before = (RunCheckpointer(root / f"{name}-{trial}") for name in ("now", "before"))
             row("evaluated save: latest with buffers, best without", trial,
-                timed_s(lambda: ckpt.save(0, state, success=0.5)))  # noqa: B023
-            row("restore latest with buffers (resume)", trial,
-                timed_s(lambda: ckpt.restore(abstract)[1]))  # noqa: B023
+                timed_s(now.save, 0, state, success=0.5))
+            row("restore latest with buffers (resume)", trial, timed_s(now.restore, abstract))
             row("restore latest without buffers (s3jax.load)", trial,
-                timed_s(lambda: ckpt.restore(abstract, buffers=False)[1]))  # noqa: B023
-            ckpt.close()
-            before = RunCheckpointer(root / f"before-{trial}")
-
-            def both_with_buffers():
-                before.latest.save(0, args=ocp.args.StandardSave(state))  # noqa: B023
-                before.best.save(0, args=ocp.args.StandardSave(state),  # noqa: B023
-                                 metrics={"success": 0.5})
-                before.latest.wait_until_finished()  # noqa: B023
-                before.best.wait_until_finished()  # noqa: B023
-
+                timed_s(now.restore, abstract, buffers=False))
             row("evaluated save before 2026-12-21: buffers in both", trial,
-                timed_s(both_with_buffers))
-            before.close()
-            for path in (run, root / f"before-{trial}"):
-                shutil.rmtree(path)
+                timed_s(save_with_buffers_in_both, before, state))
+            for ckpt in (now, before):
+                ckpt.close()
+                shutil.rmtree(ckpt.run_dir)
     finally:
         if a.dir is None:
             shutil.rmtree(root, ignore_errors=True)
