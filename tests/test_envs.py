@@ -500,13 +500,14 @@ def test_antfall_fallen_block_carries_the_ant():
     assert d.qpos[2] > 4.2
 
 
-def drag_mjx(compiled: Compiled, path, noisy: bool = True):
+def drag_mjx(compiled: Compiled, path, noisy: bool = True, seed: int = 0):
     """Drag every env of the batch along ``path`` through the MJX env's compiled step, the
-    goal set to the eval goal; returns the final state, the lowest torso z seen and the
+    goal set to the eval goal; returns the final state, each env's lowest torso z and the
     most contacts within margin in any physics step (the env's ``contacts`` metric).
-    ``noisy=False`` starts every env at the model's initial state, as the C tests do."""
+    The starts are the env's reset's from ``seed``; ``noisy=False`` starts every env at
+    the model's initial state, as the C tests do."""
     env = compiled.env
-    keys = jax.random.split(jax.random.PRNGKey(0), BATCH)
+    keys = jax.random.split(jax.random.PRNGKey(seed), BATCH)
     state = compiled.reset(keys)
     if not noisy:
         data = state.pipeline_state
@@ -516,7 +517,7 @@ def drag_mjx(compiled: Compiled, path, noisy: bool = True):
     state = state.replace(info={**state.info, "goal": goal})
     torso = env.mj_model.body("torso").id
     zero = jnp.zeros((BATCH, env.action_size))
-    min_z, most = np.inf, 0.0
+    min_z, most = np.full(BATCH, np.inf), 0.0
     for target, steps in path:
         for _ in range(steps):
             data = state.pipeline_state
@@ -525,7 +526,7 @@ def drag_mjx(compiled: Compiled, path, noisy: bool = True):
             xfrc = np.zeros(data.xfrc_applied.shape, np.float32)
             xfrc[:, torso, :2] = force
             state = compiled.step(state.replace(pipeline_state=data.replace(xfrc_applied=xfrc)), zero)
-            min_z = min(min_z, float(np.asarray(state.pipeline_state.qpos[:, 2]).min()))
+            min_z = np.minimum(min_z, np.asarray(state.pipeline_state.qpos[:, 2]))
             most = max(most, float(np.asarray(state.metrics["contacts"]).max()))
     return state, min_z, most
 
@@ -539,15 +540,26 @@ def assert_below_contact_cap(env, most: float) -> None:
 @pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
 def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
     """The dragged-ant path of the C test, in the MJX env itself (its compiled step):
-    the env's own success metric turns on at the eval goal. From the C test's start: from
-    noisy starts the same pull fails about a third of the time (README, "Blocks": the
-    shoved block overshoots its soft slide limit and jams on the far edge)."""
-    state, min_z, most = drag_mjx(compiled, ANTFALL_PATH, noisy=False)
-    assert_below_contact_cap(compiled.env, most)
-    qpos = np.asarray(state.pipeline_state.qpos)
-    np.testing.assert_allclose(qpos[:, 16], -4.0, atol=0.05)  # every block fell in flush
-    assert min_z > 3.8
-    np.testing.assert_array_equal(np.asarray(state.metrics["success"]), 1.0)
+    the env's own success metric turns on at the eval goal, the ant having crossed on
+    the block, flush in the chasm. The pull fails from some starts (README, "Blocks":
+    the shoved block overshoots its soft slide limit and hangs, and the ant falls
+    through the gap it leaves), and which ones differs between CPUs: float32 push
+    contacts are chaotic (from the model's initial state it succeeded on the machines of
+    2026-12-15 to 2026-12-21 14:06 and failed on an AMD EPYC of 2026-12-21 21:28, the
+    block at 9.74). So it drags 8 of the env's noisy starts and asks for one success
+    (in C, 57.5 % of 40 starts cross; 7 of these 8 did on that machine)."""
+    crossed = []
+    for seed in (0, 1):
+        state, min_z, most = drag_mjx(compiled, ANTFALL_PATH, seed=seed)
+        assert_below_contact_cap(compiled.env, most)
+        qpos = np.asarray(state.pipeline_state.qpos)
+        success = np.asarray(state.metrics["success"]) == 1.0
+        # a success is a crossing: the ant never dropped below the platforms' top (4)
+        # and its block lies flush in the chasm
+        assert np.all(min_z[success] > 3.8), min_z
+        np.testing.assert_allclose(qpos[success, 16], -4.0, atol=0.05)
+        crossed += success.tolist()
+    assert any(crossed), crossed
 
 
 def test_antmaze_is_solvable_by_a_dragged_ant():
