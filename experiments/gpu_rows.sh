@@ -18,7 +18,10 @@
 # the device keeps ignored paths such as runs/ between calls while the machine stays
 # warm, so a row longer than one 10-minute call runs as back-to-back calls. BUFFERS=1
 # saves the replay buffers in the checkpoints (GBs, they stay on the device) so that a
-# resumed run keeps them; without it resuming refills them. RESUME=auto resumes each run
+# resumed run keeps them; without it resuming refills them. A run that reaches its
+# --steps writes its final checkpoint without them (sweep.py --no-final-buffers: no
+# later call needs them, and the checkpoints never travel back) unless FINAL_BUFFERS=1,
+# for a run a later call of the same session will extend. RESUME=auto resumes each run
 # that has a checkpoint here and starts the others afresh (a run directory without one,
 # left by a call that died before saving, is moved aside to runs/<run>.unsaved-<time>),
 # so one command can be issued call after call, and a call that lands on a fresh
@@ -66,6 +69,7 @@ for job in $tasks; do
        ${c:+--set config.manager_period=$c}
        ${MANAGER_STEPS:+--manager-buffer-steps $MANAGER_STEPS} ${EXTRA:-})
   [ "${BUFFERS:-0}" = 1 ] || cmd+=(--no-buffers)
+  [ "${FINAL_BUFFERS:-0}" = 1 ] || cmd+=(--no-final-buffers)
   case "${RESUME:-0}" in
     1) cmd+=(--resume) ;;
     auto)

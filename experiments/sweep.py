@@ -39,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
                         "a run of N env steps stores (same training for runs <= N)")
     p.add_argument("--no-buffers", action="store_true",
                    help="checkpoints without replay buffers (small; resume refills them)")
+    p.add_argument("--no-final-buffers", action="store_true",
+                   help="a finished run's final checkpoint without its replay buffers "
+                        "(GBs less to write; extending the run then refills them)")
     a = p.parse_args(argv)
     base = TrainConfig(env=a.env)
     if a.steps is not None:
@@ -67,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         try:
             run_population(pop.config, pop.hypers, pop.seeds, pop.labels, run_dir=run_dir,
                            resume=a.resume, checkpoint_every=a.checkpoint_every,
-                           time_budget_s=a.time_budget_s, save_buffers=not a.no_buffers)
+                           time_budget_s=a.time_budget_s, save_buffers=not a.no_buffers,
+                           final_buffers=not a.no_final_buffers)
         except (ValueError, FileExistsError, FileNotFoundError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2

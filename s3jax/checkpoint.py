@@ -9,8 +9,9 @@ Layout under ``runs/<name>/``::
 
 A latest checkpoint holds the whole population ``TrainState``: parameters, optimiser
 states, target networks, MDN, adjacency matrix and embedding, RNG keys, counters and
-(unless ``save_buffers`` is off) the replay buffers; environments need no state since
-episodes align with epochs. A best checkpoint holds all of it but the buffers: it is
+(unless ``save_buffers`` is off, or ``final_buffers`` is and the save is a finished
+run's last) the replay buffers; environments need no state since episodes align with
+epochs. A best checkpoint holds all of it but the buffers: it is
 read to act and plot, never to resume, and a run's buffers are GBs that would otherwise
 be written twice at every evaluated save (runs before 2026-12-21 wrote them there too;
 they restore alike). Orbax writes into a temporary directory and renames it on
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -147,10 +149,16 @@ class RunCheckpointer:
         payload = self._payload(state, buffers=False if best else None)
         return int(sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(payload)))
 
-    def save(self, epoch: int, state, success: float | None = None) -> None:
+    def save(self, epoch: int, state, success: float | None = None,
+             buffers: bool | None = None) -> None:
         """Save ``state`` as the latest epoch and, with a finite ``success``, offer it
-        (without buffers) to the best manager, which keeps it if it beats the kept one."""
-        self.latest.save(epoch, args=ocp.args.StandardSave(self._payload(state)))
+        (without buffers) to the best manager, which keeps it if it beats the kept one.
+
+        ``buffers=False`` leaves the replay buffers out of this latest checkpoint alone
+        (a finished run's final save, when nothing will extend it: ``final_buffers`` of
+        :func:`s3jax.run.run_population`); default ``save_buffers``."""
+        buffers = self.save_buffers if buffers is None else buffers and self.save_buffers
+        self.latest.save(epoch, args=ocp.args.StandardSave(self._payload(state, buffers)))
         if success is not None and np.isfinite(success):
             self.best.save(epoch, args=ocp.args.StandardSave(self._without_buffers(state)),
                            metrics={"success": float(success)})
@@ -160,17 +168,33 @@ class RunCheckpointer:
     def latest_epoch(self) -> int | None:
         return self.latest.latest_step()
 
+    def holds_buffers(self, epoch: int, best: bool = False) -> bool:
+        """Whether the checkpoint of ``epoch`` holds replay buffers (from its metadata:
+        no array is read). A run saved with ``save_buffers`` holds them in every latest
+        checkpoint but, with ``final_buffers`` off, its finished run's final one."""
+        mngr = self.best if best else self.latest
+        path = Path(mngr.directory) / str(epoch) / "default"
+        # orbax warns (through absl's logger) that the item, unlike its step, has no
+        # _CHECKPOINT_METADATA: harmless, so not shown
+        absl = logging.getLogger("absl")
+        level = absl.level
+        absl.setLevel(logging.ERROR)
+        try:
+            tree = ocp.PyTreeCheckpointer().metadata(path).item_metadata.tree
+        finally:
+            absl.setLevel(level)
+        return tree.get("worker_buffer") is not None
+
     def restore(self, template, epoch: int | None = None, best: bool = False,
                 buffers: bool | None = None):
         """Restore into the structure of ``template`` (a population TrainState).
 
-        ``buffers`` (default: a latest checkpoint's ``save_buffers``; never from a best
-        one) says whether to read the saved replay buffers; without them the result
-        holds ``template``'s buffers, or ``None`` where ``template`` is abstract (enough to
-        act: :func:`s3jax.load` reads no buffers).
+        ``buffers`` (default: whether the checkpoint holds them, from its metadata: a
+        latest one of a run with ``save_buffers``, but for a final save without them;
+        never a best one) says whether to read the saved replay buffers; without them
+        the result holds ``template``'s buffers, or ``None`` where ``template`` is
+        abstract (enough to act: :func:`s3jax.load` reads no buffers).
         """
-        if buffers is None:
-            buffers = self.save_buffers and not best
         if buffers and (best or not self.save_buffers):
             raise ValueError("this checkpoint holds no replay buffers to restore: "
                              + ("best checkpoints never do" if best else
@@ -187,6 +211,12 @@ class RunCheckpointer:
                 f"no checkpoint of epoch {epoch} under {mngr.directory}; kept epochs: "
                 f"{', '.join(map(str, kept)) or 'none'}"
             )
+        held = self.save_buffers and not best and self.holds_buffers(epoch)
+        if buffers and not held:
+            raise ValueError(f"the checkpoint of epoch {epoch} holds no replay buffers to "
+                             "restore: the finished run's final save, written without them "
+                             "(final_buffers off)")
+        buffers = held if buffers is None else buffers
         payload = self._payload(template, buffers)
         abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, payload)
         if not buffers:

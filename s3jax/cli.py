@@ -44,6 +44,8 @@ class TrainArgs:
     checkpoint_every: int = 1
     keep_checkpoints: int = 3
     save_buffers: bool = True
+    final_buffers: bool = True
+    """a finished run's final checkpoint holds the replay buffers (off: GBs less to write; extending the run refills them)"""
     time_budget_s: float | None = None
     """wall-clock budget (compile included): stop, evaluate and checkpoint before it ends"""
     config: TrainConfig = TrainConfig()
@@ -154,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
         result = run_population(
             config, hypers, seeds, labels, run_dir=run_dir, resume=resume,
             checkpoint_every=args.checkpoint_every, keep_checkpoints=args.keep_checkpoints,
-            save_buffers=save_buffers, time_budget_s=args.time_budget_s,
+            save_buffers=save_buffers, final_buffers=args.final_buffers,
+            time_budget_s=args.time_budget_s,
         )
     except (ValueError, FileExistsError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)

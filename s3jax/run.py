@@ -83,6 +83,7 @@ def run_population(
     checkpoint_every: int = 1,
     keep_checkpoints: int = 3,
     save_buffers: bool = True,
+    final_buffers: bool = True,
     max_epochs: int | None = None,
     time_budget_s: float | None = None,
     eval_records: bool = True,
@@ -101,6 +102,12 @@ def run_population(
     each member's evaluation trajectories and the MDN's predicted landing moments, a few
     MB that draw Fig. 5 and 6 without the checkpoints (which can be GBs and stay on the
     machine that trained).
+
+    ``final_buffers=False`` writes the final checkpoint of a run that reaches
+    ``total_env_steps`` without its replay buffers (GBs written for nothing when no call
+    will extend the run); every earlier save keeps them (with ``save_buffers``), and a
+    run extended from such a checkpoint refills its buffers, as one saved without any
+    does, and its ``summary.json`` call says so (``refilled_buffers``).
     """
     if not (len(hypers) == len(seeds) == len(labels)):
         raise ValueError(
@@ -134,6 +141,7 @@ def run_population(
 
     start_epoch = 0
     ckpt = None
+    restored_buffers = False
     if run_dir is not None:
         run_dir = Path(run_dir)
         ckpt = RunCheckpointer(run_dir, keep=keep_checkpoints, save_buffers=save_buffers)
@@ -146,7 +154,12 @@ def run_population(
                 ckpt.close()
                 raise FileNotFoundError(f"nothing to resume under {run_dir}/checkpoints")
             start_epoch = last + 1
-            _, state = ckpt.restore(state, last)
+            restored_buffers = save_buffers and ckpt.holds_buffers(last)
+            _, state = ckpt.restore(state, last, buffers=restored_buffers)
+            if save_buffers and not restored_buffers and start_epoch < trainer.num_epochs and not quiet:
+                print(f"note: epoch {last}'s checkpoint holds no replay buffers (the finished "
+                      "run's final save, final_buffers off): the extended run refills them "
+                      "and waits learning_starts env steps again before updating", flush=True)
             if start_epoch >= trainer.num_epochs:
                 # Nothing to train: leave summary.json, metrics and record as they are.
                 ckpt.close()
@@ -186,7 +199,7 @@ def run_population(
     # wait cannot be told apart after the fact).
     # Resumed without buffers, the run refills them: updates wait for learning_starts
     # again (the extra argument, only then, so other runs share one compiled program).
-    refill = (trainer.steps_per_epoch * start_epoch,) if resume and not save_buffers else ()
+    refill = (trainer.steps_per_epoch * start_epoch,) if resume and not restored_buffers else ()
     clock.compile_ahead({
         "epoch": (trainer.epoch_population, (state, hyper, start_epoch, *refill)),
         "evaluation": (trainer.evaluate_population, (state, eval_keys(start_epoch), hyper)),
@@ -229,7 +242,8 @@ def run_population(
                      or out_of_time):
             t1 = time.time()
             success = float(np.mean(metrics["eval/success_any"])) if is_eval else None
-            ckpt.save(epoch, state, success)
+            ckpt.save(epoch, state, success,
+                      buffers=final_buffers or epoch < num_epochs - 1)
             clock.saves.append(time.time() - t1)
         if out_of_time:
             stopped = "time_budget"
@@ -239,7 +253,8 @@ def run_population(
     if ckpt:
         ckpt.close()
     if run_dir is not None:
-        write_summary(run_dir, trainer, labels, history, clock, stopped, epoch, start_epoch)
+        write_summary(run_dir, trainer, labels, history, clock, stopped, epoch, start_epoch,
+                      refilled_buffers=bool(refill))
     return RunResult(trainer=trainer, state=state, history=history, run_dir=run_dir)
 
 
@@ -370,7 +385,8 @@ def _peak_gib() -> float | None:
 
 # What ``summary.json`` keeps of each call of a run.
 _CALL_FIELDS = ("date", "device", "stopped", "first_epoch", "last_epoch", "epochs_run",
-                "wall_s", "compile_s", "compile_wall_s", "median_epoch_s", "checkpoint_saves")
+                "wall_s", "compile_s", "compile_wall_s", "median_epoch_s", "checkpoint_saves",
+                "refilled_buffers")
 
 
 def _previous_calls(summary: dict) -> list[dict]:
@@ -382,7 +398,8 @@ def _previous_calls(summary: dict) -> list[dict]:
 
 
 def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict],
-                  clock: _Clock, stopped: str, last_epoch: int, start_epoch: int) -> dict:
+                  clock: _Clock, stopped: str, last_epoch: int, start_epoch: int,
+                  refilled_buffers: bool = False) -> dict:
     """``summary.json``: where and why the run stopped, timings, device, final evaluation.
 
     The top-level timings describe this call only. ``calls`` lists every call of the run
@@ -419,6 +436,8 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         # checkpoint writes of this call (GBs each with replay buffers)
         "checkpoint_saves": len(clock.saves),
         "median_save_s": float(np.median(clock.saves)) if clock.saves else None,
+        # a resumed call whose checkpoint held no buffers: they were refilled from empty
+        "refilled_buffers": refilled_buffers,
         "env_steps_per_s_all_members": (trainer.steps_per_epoch * members / epoch_s
                                         if epoch_s else None),
         "peak_device_gib": _peak_gib(),

@@ -159,8 +159,9 @@ def epoch_timing(run_dir: str | Path) -> dict[str, float]:
 def provenance(run_dirs: Iterable[str | Path]) -> str:
     """Markdown rows of what produced each run's numbers: card and date from its
     ``summary.json``, wall-clock summed over the run's device calls (a resumed run's
-    ``calls``) with their count, the first call's compile (later calls load it from XLA's
-    cache), epoch and evaluation times from :func:`epoch_timing`."""
+    ``calls``) with their count and any call that refilled its replay buffers (resumed
+    from a checkpoint without them), the first call's compile (later calls load it from
+    XLA's cache), epoch and evaluation times from :func:`epoch_timing`."""
     head = ["Task", "run", "card", "finished (UTC)", "env steps / member", "members",
             "wall s (calls)", "compile s (epoch / evaluation; wall)", "epoch s",
             "evaluation s (with its record)", "env steps/s", "peak GiB"]
@@ -174,11 +175,13 @@ def provenance(run_dirs: Iterable[str | Path]) -> str:
         calls = s.get("calls") or [s]
         compile_s = calls[0].get("compile_s") or {}
         wall = sum(c["wall_s"] for c in calls)
+        refilled = [str(i + 1) for i, c in enumerate(calls) if c.get("refilled_buffers")]
         timing = epoch_timing(run_dir)
         lines.append("| " + " | ".join([
             TASKS.get(record["config"]["env"], record["config"]["env"]), Path(run_dir).name,
             s["device"], s["date"].replace("T", " ")[:16], _steps(s["env_steps_per_member"]),
-            str(len(record["labels"])), f"{_num(wall, ',.0f')} ({len(calls)})",
+            str(len(record["labels"])), f"{_num(wall, ',.0f')} ({len(calls)}"
+            + (f"; buffers refilled in call {', '.join(refilled)})" if refilled else ")"),
             f"{_num(compile_s.get('epoch'), '.0f')} / {_num(compile_s.get('evaluation'), '.0f')}"
             + (f"; {_num(calls[0]['compile_wall_s'], '.0f')}"
                if calls[0].get("compile_wall_s") is not None else ""),

@@ -147,14 +147,21 @@ def stopped(full, tmp_path_factory):
     return snapshot(train(tmp_path_factory.mktemp("stopped") / "run", max_epochs=1))
 
 
+@pytest.fixture(scope="module")
+def resumed(stopped, tmp_path_factory):
+    """``stopped`` resumed to its end, with ``final_buffers`` off: the last save (epoch
+    2) leaves the replay buffers out, the earlier ones keep them."""
+    run_dir = copy_run(stopped.run_dir, tmp_path_factory.mktemp("resumed") / "run")
+    return snapshot(train(run_dir, resume=True, final_buffers=False))
+
+
 # ----------------------------------------------------------------------------- 1. exact resume
-def test_resume_is_bit_exact(full, stopped, tmp_path):
+def test_resume_is_bit_exact(full, stopped, resumed):
     assert [int(h["env_steps"][0]) for h in full.history] == [STEPS * (e + 1) for e in range(EPOCHS)]
     assert len(stopped.history) == 1
-    run_dir = copy_run(stopped.run_dir, tmp_path / "run")
-    resumed = train(run_dir, resume=True)
+    run_dir = resumed.run_dir
     assert [int(h["env_steps"][0]) for h in resumed.history] == [STEPS * 2, STEPS * 3]
-    assert_same_state(helper.flat_leaves(resumed.state), full.state)
+    assert_same_state(resumed.state, full.state)
     assert_same_metrics(resumed.history, full.history[1:])
     assert_same_metrics(stopped.history, full.history[:1])
     assert csv_rows(run_dir) == csv_rows(full.run_dir)
@@ -505,6 +512,53 @@ def test_resuming_a_complete_run_trains_nothing_and_keeps_its_record(full, tmp_p
     assert {name: (run_dir / name).read_bytes() for name in files} == before
     for k, v in helper.flat_leaves(result.state.agent).items():
         np.testing.assert_array_equal(v, full.state[".agent" + k], err_msg=k)
+
+
+def dir_bytes(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+
+
+def test_a_finished_runs_final_save_may_leave_its_buffers_out(full, resumed, capsys):
+    """The run trains as before (``test_resume_is_bit_exact``); only its final checkpoint
+    lacks the buffers, which a restore asked for names; resuming it at its length
+    restores the rest and trains nothing."""
+    run = resumed
+    ckpt = RunCheckpointer(run.run_dir)
+    kept = sorted(ckpt.latest.all_steps())
+    assert kept == [0, 1, 2]
+    assert [ckpt.holds_buffers(e) for e in kept] == [True, True, False]
+    reference = RunCheckpointer(full.run_dir)
+    assert [reference.holds_buffers(e) for e in kept] == [True] * 3
+    reference.close()
+    latest = run.run_dir / "checkpoints" / "latest"
+    assert dir_bytes(latest / "2") < dir_bytes(latest / "1")  # (tiny buffers, compressed)
+    with pytest.raises(ValueError, match="epoch 2 holds no replay buffers"):
+        ckpt.restore(full.abstract, buffers=True)
+    _, restored = ckpt.restore(full.abstract)
+    assert restored.worker_buffer is None and restored.manager_buffer is None
+    _, with_buffers = ckpt.restore(full.abstract, epoch=1)  # an earlier save keeps them
+    assert with_buffers.worker_buffer is not None
+    ckpt.close()
+    again = train(run.run_dir, resume=True, quiet=False)
+    assert again.history == [] and "is complete: 3 of 3 epochs" in capsys.readouterr().out
+    for k, v in helper.flat_leaves(again.state.agent).items():
+        np.testing.assert_array_equal(v, full.state[".agent" + k], err_msg=k)
+
+
+@pytest.mark.slow  # 30-50 s: the extended run's epoch is its own program (it refills)
+def test_extending_a_run_saved_without_final_buffers_refills_them(full, resumed, tmp_path, capsys):
+    """One epoch more from a final checkpoint without buffers: the run says so, refills
+    them (no update samples a buffer below its warm-up size, as in a fresh run's first
+    epoch) and its summary's call records it."""
+    run_dir = copy_run(resumed.run_dir, tmp_path / "run")
+    config = dataclasses.replace(CONFIG, total_env_steps=CONFIG.total_env_steps + STEPS)
+    extended = train(run_dir, config=config, resume=True, quiet=False)
+    assert "epoch 2's checkpoint holds no replay buffers" in capsys.readouterr().out
+    fresh_share = np.asarray(full.history[0]["learning"])
+    assert np.all(fresh_share < 1)
+    np.testing.assert_array_equal(extended.history[0]["learning"], fresh_share)
+    calls = json.loads((run_dir / "summary.json").read_text())["calls"]
+    assert [c["refilled_buffers"] for c in calls] == [False, False, True]
 
 
 @pytest.mark.slow  # 30-50 s: the resumed run's epoch is its own program

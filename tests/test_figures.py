@@ -436,6 +436,10 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
     summary["calls"][0]["compile_wall_s"] = 60.2  # the two compiles overlapped
     (resumed / "summary.json").write_text(json.dumps(summary))
     assert _cells(tables.provenance([resumed]).splitlines()[2])[7] == "55 / 17; 60"
+    summary["calls"][1]["refilled_buffers"] = True  # resumed from a final save without them
+    (resumed / "summary.json").write_text(json.dumps(summary))
+    assert _cells(tables.provenance([resumed]).splitlines()[2])[6] == (
+        "1,500 (2; buffers refilled in call 2)")
 
 
 def _one_algorithm(src: Path, dst: Path, algo: str, drop_epoch: int | None = None) -> Path:

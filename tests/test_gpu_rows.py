@@ -60,6 +60,7 @@ def first_call(tmp_path_factory):
     env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": sys.executable,
            "SWEEP": str(sweep), "NAME": "t", "EXTRA": "--steps 1200",  # 3 epochs of 400
            "BUFFERS": "1",  # as the GPU rows run: a resume keeps its buffers and its program
+           "FINAL_BUFFERS": "1",  # the slow test extends the finished run, buffers and all
            "MANAGER_STEPS": "1200",  # the manager buffer: the run's 120 transitions, not 1,024
            "PYTHONPATH": str(REPO), "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run(
@@ -138,9 +139,10 @@ def test_gpu_rows_flags(tmp_path):
     out.mkdir()
     (tmp_path / "runs" / "task-t" / "checkpoints" / "latest" / "3").mkdir(parents=True)
 
-    def call(resume: str, mode: str = "sequential", manager_steps: str = "") -> dict[str, list[str]]:
+    def call(resume: str, mode: str = "sequential", manager_steps: str = "",
+             **more: str) -> dict[str, list[str]]:
         env = {**os.environ, "OUT": str(out), "WHEELS": "none", "PY": "echo", "NAME": "t",
-               "RESUME": resume, "MANAGER_STEPS": manager_steps}
+               "RESUME": resume, "MANAGER_STEPS": manager_steps, **more}
         proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_rows.sh"),
                                "task other@10", "100", mode], cwd=tmp_path, env=env,
                               capture_output=True, text=True, timeout=60)
@@ -174,6 +176,10 @@ def test_gpu_rows_flags(tmp_path):
     sized = call("", manager_steps="5000000")
     assert value(sized["task-t"], "--manager-buffer-steps") == "5000000"
     assert value(sized["other-t-c10"], "--manager-buffer-steps") == "5000000"
+    # a finished run's final checkpoint leaves its buffers out unless FINAL_BUFFERS=1
+    assert "--no-final-buffers" in task and "--no-final-buffers" in other
+    kept = call("", FINAL_BUFFERS="1")
+    assert not any("--no-final-buffers" in c for c in kept.values())
 
 
 def run_probe(tmp_path: Path, fake_python: str, script: str = "gpu_physics_probe.sh",

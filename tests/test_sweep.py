@@ -135,7 +135,8 @@ def test_every_shipped_sweep_file_loads_and_its_gpu_programs_fit_an_h100(path):
 
 def test_a_resumed_sweep_keeps_its_saved_length_unless_steps_are_given(tmp_path, monkeypatch):
     """``experiments/sweep.py --resume`` without ``--steps`` continues to the saved run's
-    length, not to TrainConfig's 5M default (run_population is stubbed: no training)."""
+    length, not to TrainConfig's 5M default (run_population is stubbed: no training);
+    the buffer flags reach it too."""
     from experiments import sweep as script
     from s3jax.checkpoint import config_record
 
@@ -149,9 +150,11 @@ def test_a_resumed_sweep_keeps_its_saved_length_unless_steps_are_given(tmp_path,
     (run_dir / "config.json").write_text(json.dumps(config_record(saved, [], []), default=list))
     asked = []
     monkeypatch.setattr(script, "run_population",
-                        lambda config, *a, **k: asked.append(config.total_env_steps))
+                        lambda config, *a, **k: asked.append(
+                            (config.total_env_steps, k["save_buffers"], k["final_buffers"])))
     monkeypatch.setattr(script, "check_fits", lambda pop: {"total": 0})
     argv = ["--env", "pointmaze", "--sweep", str(spec), "--name", "tiny", "--resume"]
     assert script.main(argv) == 0
-    assert script.main([*argv, "--steps", "1200"]) == 0
-    assert asked == [600, 1200]
+    assert script.main([*argv, "--steps", "1200", "--no-final-buffers"]) == 0
+    assert script.main([*argv, "--no-buffers"]) == 0
+    assert asked == [(600, True, True), (1200, True, False), (600, False, True)]
