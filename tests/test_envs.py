@@ -546,10 +546,13 @@ def test_mjx_antfall_is_solvable_by_a_dragged_ant(compiled: Compiled):
     through the gap it leaves), and which ones differs between CPUs: float32 push
     contacts are chaotic (from the model's initial state it succeeded on the machines of
     2026-12-15 to 2026-12-21 14:06 and failed on an AMD EPYC of 2026-12-21 21:28, the
-    block at 9.74). So it drags 8 of the env's noisy starts and asks for one success
-    (in C, 57.5 % of 40 starts cross; 7 of these 8 did on that machine)."""
+    block at 9.74). So it drags up to 8 of the env's noisy starts, 4 at a time, and asks
+    for one success (in C, 57.5 % of 40 starts cross; 7 of these 8 did on that machine,
+    all 4 of the first batch)."""
     crossed = []
     for seed in (0, 1):
+        if any(crossed):
+            break
         state, min_z, most = drag_mjx(compiled, ANTFALL_PATH, seed=seed)
         assert_below_contact_cap(compiled.env, most)
         qpos = np.asarray(state.pipeline_state.qpos)
