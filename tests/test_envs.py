@@ -500,19 +500,14 @@ def test_antfall_fallen_block_carries_the_ant():
     assert d.qpos[2] > 4.2
 
 
-def drag_mjx(compiled: Compiled, path, noisy: bool = True, seed: int = 0):
+def drag_mjx(compiled: Compiled, path, seed: int = 0):
     """Drag every env of the batch along ``path`` through the MJX env's compiled step, the
-    goal set to the eval goal; returns the final state, each env's lowest torso z and the
-    most contacts within margin in any physics step (the env's ``contacts`` metric).
-    The starts are the env's reset's from ``seed``; ``noisy=False`` starts every env at
-    the model's initial state, as the C tests do."""
+    goal set to the eval goal, from the env's reset's starts of ``seed``; returns the
+    final state, each env's lowest torso z and the most contacts within margin in any
+    physics step (the env's ``contacts`` metric)."""
     env = compiled.env
     keys = jax.random.split(jax.random.PRNGKey(seed), BATCH)
     state = compiled.reset(keys)
-    if not noisy:
-        data = state.pipeline_state
-        qpos0 = jnp.broadcast_to(jnp.asarray(env.mj_model.qpos0, jnp.float32), data.qpos.shape)
-        state = state.replace(pipeline_state=data.replace(qpos=qpos0, qvel=jnp.zeros_like(data.qvel)))
     goal = jnp.broadcast_to(jnp.asarray(env.eval_goal), (BATCH, env.goal_dims))
     state = state.replace(info={**state.info, "goal": goal})
     torso = env.mj_model.body("torso").id
