@@ -3,6 +3,7 @@
     python experiments/table1.py runs/antmaze-table1 runs/antpush-table1 [--out table1.md]
     python experiments/table1.py runs/antmaze-fast5m --failures
     python experiments/table1.py runs/antmaze-shaping --turns
+    python experiments/table1.py runs/antmaze-beta-scale --postures
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
@@ -13,7 +14,9 @@ task's runs that split one population by algorithm (the same config and physics,
 evaluated last at the same env steps), e.g. a row run one algorithm per device session.
 ``--failures`` adds, per run and algorithm, how the failed episodes of its last
 evaluation record fail; ``--turns`` where and under which subgoals its ants first
-turn over, beside the base rates.
+turn over, beside the base rates; ``--postures`` the MDN's dispersion Psi for an ant
+upright and on its back, and what a plain penalty at the run's beta charges less for the
+latter.
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--turns", action="store_true",
                         help="also where the evaluation ants first turn over and under "
                              "which subgoals, against base rates (Ant tasks)")
+    parser.add_argument("--postures", action="store_true",
+                        help="also S3's dispersion Psi for evaluation ants upright and on "
+                             "their backs (Ant tasks)")
     parser.add_argument("--merge", action="store_true",
                         help="one row per task from runs that split its population by "
                              "algorithm (same config, physics and last evaluated step)")
@@ -49,6 +55,8 @@ def main(argv: list[str] | None = None) -> str:
             text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs)}"
         if args.turns:
             text += f"\nFirst turns over:\n\n{tables.turns(args.runs)}"
+        if args.postures:
+            text += f"\nDispersion by posture:\n\n{tables.postures(args.runs)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

@@ -405,20 +405,36 @@ def dispersion(
     ``subgoal`` is needed for ``miss_sq`` and ``cvar``; ``key`` for ``cvar``.
     """
     dispersion_index(name)  # validates
-    mean, cov = predictive_moments(params)
+    if name != "cvar":
+        return dispersion_of_moments(name, *predictive_moments(params), subgoal)
+    if subgoal is None:
+        raise ValueError(f"dispersion {name!r} needs the subgoal")
+    if key is None:
+        raise ValueError("dispersion 'cvar' needs a PRNG key")
+    return dispersion_cvar(params, subgoal, key, cvar_alpha, cvar_samples)
+
+
+def dispersion_of_moments(name: str, mean: Array, cov: Array,
+                          subgoal: Array | None = None) -> Array:
+    """Dispersion Psi called ``name`` from the mixture's moments alone, shape ``[...]``:
+    every one but ``cvar``, which needs the components. What an evaluation record keeps
+    (``pred_mean``, ``pred_cov``) is enough for it (``s3jax.tables.posture_dispersion``).
+
+    Raises:
+        ValueError: for an unknown name, ``cvar``, or ``miss_sq`` without the subgoal.
+    """
+    dispersion_index(name)  # validates
     if name == "trace":
         return dispersion_trace(cov)
     if name == "logdet":
         return dispersion_logdet(cov)
     if name == "max_eig":
         return dispersion_max_eig(cov)
+    if name == "cvar":
+        raise ValueError("dispersion 'cvar' needs the mixture's components, not its moments")
     if subgoal is None:
         raise ValueError(f"dispersion {name!r} needs the subgoal")
-    if name == "miss_sq":
-        return dispersion_miss_sq(mean, cov, subgoal)
-    if key is None:
-        raise ValueError("dispersion 'cvar' needs a PRNG key")
-    return dispersion_cvar(params, subgoal, key, cvar_alpha, cvar_samples)
+    return dispersion_miss_sq(mean, cov, subgoal)
 
 
 # --------------------------------------------------------------------------------------
@@ -561,6 +577,7 @@ __all__ = [
     "dispersion_logdet",
     "dispersion_max_eig",
     "dispersion_miss_sq",
+    "dispersion_of_moments",
     "dispersion_trace",
     "init_mdn",
     "marginal",

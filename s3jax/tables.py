@@ -19,6 +19,8 @@ env steps, and no algorithm may be in two of them.
 evaluation record fail: stalled or still moving, when and how far from the start they
 stopped, where their last subgoal points, and whether the ant ended on its back
 (``experiments/table1.py --failures``).
+:func:`turns` gives where its ants first turn over, and :func:`postures` what S3's
+dispersion Psi is for an ant upright and on its back (``--turns``, ``--postures``).
 """
 
 from __future__ import annotations
@@ -394,6 +396,68 @@ def turns(run_dirs: Iterable[str | Path]) -> str:
                 _share(t["turns_far"], 0)]
 
     return _record_table(run_dirs, head, turn_context, cells)
+
+
+def posture_dispersion(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
+    """The MDN's predicted dispersion Psi under the evaluation ants' two postures, per
+    algorithm (label less its seed): whether S3's term charges an ant on its back less.
+
+    A period counts as on its back where the torso's up axis points down at its first
+    step, when its subgoal is chosen. Psi is each member's own dispersion (its hyper's
+    ``dispersion``) of the record's predicted moments (``pred_mean``, ``pred_cov``: the
+    MDN's mixture over the goal dimensions, what S3's term sees under the default
+    ``mdn_target="goal"``). Per algorithm: ``periods``, the share ``on_back`` of them,
+    the mean Psi ``psi_upright`` and ``psi_on_back`` over each posture's periods,
+    ``beta`` (None unless its members share one) and ``beta_gap`` = beta * (psi_upright
+    - psi_on_back), what a plain penalty (``shaping="penalty"``) charges less per period
+    once the ant is on its back.
+
+    Raises:
+        ValueError: for a record without the up axis or the MDN's moments, or a member
+            whose dispersion cannot be had from moments (``cvar``).
+    """
+    from s3jax.coarse_dynamics import dispersion_of_moments
+
+    run = read_config(run_dir)
+    record = read_eval_record(run_dir, epoch)
+    missing = [k for k in ("upright", "pred_mean", "pred_cov") if k not in record]
+    if missing:
+        raise ValueError(f"{run_dir}: posture_dispersion needs an evaluation record with "
+                         f"the torso's up axis and the MDN's moments; it lacks {missing}")
+    labels = [str(x) for x in record["labels"]]
+    hypers = dict(zip(run["labels"], run["hypers"], strict=True))
+    subgoals = record["subgoals"].astype(np.float32)
+    periods = subgoals.shape[-2]
+    c = record["upright"].shape[-1] // periods
+    down = np.asarray(record["upright"])[..., ::c][..., :periods] < 0  # [members, eps, periods]
+    psi = np.stack([np.asarray(dispersion_of_moments(
+        hypers[label]["dispersion"], record["pred_mean"][i].astype(np.float32),
+        record["pred_cov"][i].astype(np.float32), subgoals[i])) for i, label in enumerate(labels)])
+    out: dict[str, dict] = {}
+    for algo in sorted({algorithm_of(label) for label in labels}):
+        m = np.array([algorithm_of(label) == algo for label in labels])
+        betas = {float(hypers[label]["beta"]) for label, k in zip(labels, m, strict=True) if k}
+        beta = betas.pop() if len(betas) == 1 else None
+        d, p = down[m], psi[m]
+        up, back = (float(p[~d].mean()) if (~d).any() else math.nan,
+                    float(p[d].mean()) if d.any() else math.nan)
+        out[algo] = {"periods": int(d.size), "on_back": float(d.mean()), "psi_upright": up,
+                     "psi_on_back": back, "beta": beta,
+                     "beta_gap": math.nan if beta is None else beta * (up - back)}
+    return out
+
+
+def postures(run_dirs: Iterable[str | Path]) -> str:
+    """Markdown rows of :func:`posture_dispersion` at each run's last evaluation record."""
+    head = ["periods begun on its back", "Psi upright (mean)", "Psi on its back (mean)",
+            "beta", "beta x (upright - on its back)"]
+
+    def cells(t: dict) -> list[str]:
+        return [_share(t["on_back"], 0), _num(t["psi_upright"], ".3f"),
+                _num(t["psi_on_back"], ".3f"),
+                "mixed" if t["beta"] is None else f"{t['beta']:g}", _num(t["beta_gap"], ".3f")]
+
+    return _record_table(run_dirs, head, posture_dispersion, cells)
 
 
 def _share(share: float, decimals: int) -> str:

@@ -151,6 +151,15 @@ def test_dispersions_against_direct_computation():
         lambda p, g, k: jnp.stack([cd.dispersion(n, p, g, k) for n in cd.DISPERSIONS], -1)
     )(p, g, jax.random.PRNGKey(8))
     np.testing.assert_allclose(each, vals, rtol=1e-5, atol=1e-6)
+    # from the moments alone (an evaluation record's), every Psi but the CVaR
+    moments = cd.predictive_moments(p)
+    for i, name in enumerate(cd.DISPERSIONS[:4]):
+        np.testing.assert_allclose(cd.dispersion_of_moments(name, *moments, g), vals[:, i],
+                                   rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="components"):
+        cd.dispersion_of_moments("cvar", *moments, g)
+    with pytest.raises(ValueError, match="needs the subgoal"):
+        cd.dispersion_of_moments("miss_sq", *moments)
     sel = jax.jit(cd.select_dispersion)
     for i in range(len(cd.DISPERSIONS)):
         np.testing.assert_allclose(sel(jnp.asarray(vals), jnp.int32(i)), vals[:, i])

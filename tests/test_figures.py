@@ -616,3 +616,56 @@ def test_turn_context_sets_each_first_turn_beside_its_base_rate(run_dir, tmp_pat
              positions=positions.astype(np.float16), subgoals=subgoals)  # no up axis
     with pytest.raises(ValueError, match="up axis"):
         tables.turn_context(run)
+
+
+def test_posture_dispersion_is_each_members_psi_split_by_the_ants_posture(run_dir, tmp_path):
+    """A hand-made AntMaze record (50 steps, c = 5, 10 periods): per S3 member one ant
+    stays upright, one is on its back from step 20 (periods 4-9), one from step 22
+    (periods 5-9: period 4 began upright). The MDN predicts diag(0.1, 0.1) for a period
+    begun upright, diag(0.01, 0.01) for one begun on its back, so trace Psi is 0.2 and
+    0.02, logdet 2 log 0.1 and 2 log 0.01. The HRAC members' ants stay upright, their
+    Psi is miss_sq: the trace plus the squared miss of the mean (0, 0) at the subgoal
+    (1, 0)."""
+    from s3jax import tables
+
+    run = _rewrite_success(run_dir, tmp_path / "postures", {}, env="antmaze")
+    t, c = 50, 5
+    upright = np.ones((4, 3, t))
+    upright[:2, 1, 20:] = upright[:2, 2, 22:] = -1.0
+    on_back = upright[..., ::c] < 0
+    cov = np.where(on_back[..., None, None], 0.01, 0.1) * np.eye(2)
+    subgoals = np.tile(np.array([1.0, 0.0]), (4, 3, t // c, 1))
+    record = dict(labels=np.asarray(LABELS), positions=np.zeros((4, 3, t, 2), np.float16),
+                  subgoals=subgoals, upright=upright.astype(np.float16),
+                  pred_mean=np.zeros((4, 3, t // c, 2)), pred_cov=cov)
+    (run / "eval").mkdir()
+    np.savez(run / "eval" / "epoch_000002.npz", **record)
+    config = json.loads((run / "config.json").read_text())
+    for hyper, label in zip(config["hypers"], config["labels"], strict=True):
+        hyper["dispersion"] = "trace" if label.startswith("s3") else "miss_sq"
+    (run / "config.json").write_text(json.dumps(config))
+    got = tables.posture_dispersion(run)
+    beta = config["hypers"][0]["beta"]
+    assert got["s3"] == pytest.approx({
+        "periods": 60, "on_back": 22 / 60, "psi_upright": 0.2, "psi_on_back": 0.02,
+        "beta": beta, "beta_gap": beta * 0.18})
+    hrac = got["hrac"]
+    assert (hrac["on_back"], hrac["beta"]) == (0.0, 0.0)
+    assert hrac["psi_upright"] == pytest.approx(1.2) and np.isnan(hrac["psi_on_back"])
+    rows = [_cells(line) for line in tables.postures([run]).splitlines()[2:]]
+    assert [r[3:] for r in rows] == [["hrac", "0 %", "1.200", "", "0", ""],
+                                     ["s3", "37 %", "0.200", "0.020", f"{beta:g}",
+                                      f"{beta * 0.18:.3f}"]]
+    config["hypers"][0]["dispersion"] = "logdet"  # s3-s0 alone: the S3 arm mixes two Psi
+    (run / "config.json").write_text(json.dumps(config))
+    s3 = tables.posture_dispersion(run)["s3"]
+    assert s3["psi_upright"] == pytest.approx((2 * np.log(0.1) + 0.2) / 2, rel=1e-5)
+    assert s3["psi_on_back"] == pytest.approx((2 * np.log(0.01) + 0.02) / 2, rel=1e-5)
+    config["hypers"][0]["dispersion"] = "cvar"
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="components"):
+        tables.posture_dispersion(run)
+    del record["pred_cov"]
+    np.savez(run / "eval" / "epoch_000002.npz", **record)  # a record without the moments
+    with pytest.raises(ValueError, match="pred_cov"):
+        tables.posture_dispersion(run)
