@@ -6,12 +6,17 @@ A sweep file (YAML) names the members::
     seeds: [0, 1, 2, 3, 4]
     hyper:                         # Hyper fields; a list is swept (cartesian product)
       beta: [0.05, 0.1]
+    algo_hyper:                    # one algorithm's own fixed Hyper fields, over its preset
+      s3: {beta: 5.0}
     config:                        # TrainConfig fields; static, so one value each
       num_envs: 256
       env_overrides: {speed: 0.5}  # the env's own config fields (envs_mjx.make)
 
 Every member is one (algo, hyper combination, seed); its label is
-``<algo>[-<field><value>...]-s<seed>``. Structural settings cannot vary inside one
+``<algo>[-<field><value>...]-s<seed>``, an ``algo_hyper`` field tagged first. ``hyper``
+applies to every algorithm (a swept beta gives HRAC and HIRO members a beta too, as
+their labels say); ``algo_hyper`` sets one algorithm's fields alone, e.g. S3 at beta 5
+beside HRAC and HIRO at their presets, and wins over a fixed ``hyper`` field. Structural settings cannot vary inside one
 program and are refused, except ``manager_period`` (c): a list of c values runs one
 compiled program per value, one after another, each in ``<run_dir>/c<value>``.
 Before compiling, the device memory the population needs is estimated and a sweep
@@ -39,7 +44,7 @@ from s3jax.config import (
     stack_hypers,
 )
 
-SWEEP_KEYS = ("algos", "seeds", "hyper", "config")
+SWEEP_KEYS = ("algos", "seeds", "hyper", "algo_hyper", "config")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +74,7 @@ def parse_sweep(spec: dict, base: TrainConfig) -> list[Population]:
     bad = set(hyper_spec) - valid_hyper
     if bad:
         raise ValueError(f"unknown hyperparameter(s) {sorted(bad)}; valid: {sorted(valid_hyper)}")
+    algo_spec = _algo_hyper(spec.get("algo_hyper") or {}, algos, valid_hyper, hyper_spec)
     config_spec = dict(spec.get("config") or {})
     valid_config = {f.name for f in dataclasses.fields(TrainConfig)}
     bad = set(config_spec) - valid_config
@@ -97,14 +103,37 @@ def parse_sweep(spec: dict, base: TrainConfig) -> list[Population]:
         config = dataclasses.replace(base, **config_spec, manager_period=int(c))
         hypers, member_seeds, labels = [], [], []
         for algo in algos:
+            own = algo_spec.get(algo, {})
             for combo in grid:
-                tag = "".join(f"-{k}{_fmt(v)}" for k, v in combo.items())
+                tag = "".join(f"-{k}{_fmt(v)}" for k, v in {**own, **combo}.items())
                 for seed in seeds:
-                    hypers.append(algorithm_hyper(algo, **fixed, **combo))
+                    hypers.append(algorithm_hyper(algo, **{**fixed, **own, **combo}))
                     member_seeds.append(seed)
                     labels.append(f"{algo}{tag}-s{seed}")
         populations.append(Population(config, hypers, member_seeds, labels))
     return populations
+
+
+def _algo_hyper(spec: Any, algos: list[str], valid: set[str],
+                hyper_spec: dict) -> dict[str, dict]:
+    """The sweep's ``algo_hyper`` checked: ``{algo: {field: value}}`` for algorithms of
+    the sweep, fixed values of Hyper fields that ``hyper`` does not sweep."""
+    if not isinstance(spec, dict) or not all(isinstance(v, dict) for v in spec.values()):
+        raise ValueError("algo_hyper maps an algorithm to its Hyper fields, "
+                         "e.g. {s3: {beta: 5.0}}")
+    for algo, fields in spec.items():
+        if algo not in algos:
+            raise ValueError(f"algo_hyper names {algo!r}, not one of the sweep's algos {algos}")
+        bad = set(fields) - valid
+        if bad:
+            raise ValueError(f"unknown hyperparameter(s) {sorted(bad)} in algo_hyper.{algo}; "
+                             f"valid: {sorted(valid)}")
+        swept = sorted(k for k, v in fields.items() if isinstance(v, list)
+                       or isinstance(hyper_spec.get(k), list))
+        if swept:
+            raise ValueError(f"algo_hyper.{algo} fields {swept} are swept (a list, here or in "
+                             "hyper): algo_hyper holds one algorithm's fixed values")
+    return {algo: dict(fields) for algo, fields in spec.items()}
 
 
 def load_sweep(path: str | Path, base: TrainConfig,
@@ -123,10 +152,11 @@ def apply_overrides(spec: dict, overrides: Sequence[str]) -> dict:
     for item in overrides:
         name, sep, value = item.partition("=")
         section, _, field = name.strip().partition(".")
-        if not sep or section not in SWEEP_KEYS or (section in ("hyper", "config")) != bool(field):
+        nested = section in ("hyper", "algo_hyper", "config")
+        if not sep or section not in SWEEP_KEYS or nested != bool(field):
             raise ValueError(
-                f"override {item!r}: expected algos=..., seeds=..., hyper.<field>=... or "
-                "config.<field>=..."
+                f"override {item!r}: expected algos=..., seeds=..., hyper.<field>=..., "
+                "algo_hyper.<algo>={<field>: ...} or config.<field>=..."
             )
         parsed = yaml.safe_load(value)
         if field:

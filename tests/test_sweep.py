@@ -35,6 +35,33 @@ def test_members_are_the_product_of_algos_hypers_and_seeds():
     assert {h.beta for h in hrac} == {0.1, 1.0}
 
 
+def test_algo_hyper_sets_one_algorithms_fields_over_its_preset_and_tags_its_labels():
+    [pop] = parse_sweep({"algos": ["hiro", "hrac", "s3"], "seeds": [0],
+                         "hyper": {"tau": 0.01, "beta": 0.2, "shaping": ["pbrs", "penalty"]},
+                         "algo_hyper": {"s3": {"beta": 5.0}, "hiro": {"tau": 0.02}}}, BASE)
+    by = dict(zip(pop.labels, pop.hypers, strict=True))
+    assert list(by) == ["hiro-tau0.02-shapingpbrs-s0", "hiro-tau0.02-shapingpenalty-s0",
+                        "hrac-shapingpbrs-s0", "hrac-shapingpenalty-s0",
+                        "s3-beta5-shapingpbrs-s0", "s3-beta5-shapingpenalty-s0"]
+    s3 = by["s3-beta5-shapingpenalty-s0"]
+    assert (s3.beta, s3.tau, s3.shaping, s3.adjacency_coef) == (5.0, 0.01, "penalty", 20.0)
+    hiro = by["hiro-tau0.02-shapingpbrs-s0"]
+    assert (hiro.beta, hiro.tau, hiro.adjacency_coef) == (0.2, 0.02, 0.0)  # hyper's beta
+    assert by["hrac-shapingpbrs-s0"].beta == 0.2
+    [plain] = parse_sweep({"algos": ["hrac", "s3"], "seeds": [1],
+                           "algo_hyper": {"s3": {"beta": 5.0}}}, BASE)
+    assert plain.labels == ["hrac-s1", "s3-beta5-s1"]
+    assert [h.beta for h in plain.hypers] == [0.0, 5.0]
+    for bad, match in [({"hrac": {"beta": 1.0}}, "not one of the sweep's algos"),
+                       ({"s3": {"betta": 1.0}}, "unknown hyperparameter"),
+                       ({"s3": {"beta": [1.0, 5.0]}}, "swept"),
+                       ({"s3": {"shaping": "penalty"}}, "swept"),
+                       ({"s3": 5.0}, "maps an algorithm")]:
+        with pytest.raises(ValueError, match=match):
+            parse_sweep({"algos": ["s3"], "hyper": {"shaping": ["pbrs", "penalty"]},
+                         "algo_hyper": bad}, BASE)
+
+
 def test_structural_settings_cannot_vary_but_c_splits_programs():
     with pytest.raises(ValueError, match="structural setting 'num_envs'"):
         parse_sweep({"config": {"num_envs": [4, 8]}}, BASE)
@@ -87,10 +114,12 @@ def test_command_line_overrides_replace_sweep_entries():
     out = apply_overrides(spec, ["config.manager_period=10", "seeds=[7]", "hyper.beta=[0.5, 1]"])
     assert out == {"algos": ["s3"], "seeds": [7], "hyper": {"beta": [0.5, 1]},
                    "config": {"manager_period": 10, "num_envs": 4}}
+    assert apply_overrides(spec, ["algo_hyper.s3={beta: 5.0}"])["algo_hyper"] == {
+        "s3": {"beta": 5.0}}
     assert spec["config"]["manager_period"] == [5, 10]  # the file's spec is not mutated
     [pop] = parse_sweep(out, BASE)
     assert pop.config.manager_period == 10 and pop.labels == ["s3-beta0.5-s7", "s3-beta1-s7"]
-    for bad in ("config=3", "seeds", "hyperbeta=1", "config.=1", "algo=[s3]"):
+    for bad in ("config=3", "seeds", "hyperbeta=1", "config.=1", "algo=[s3]", "algo_hyper={}"):
         with pytest.raises(ValueError, match="override"):
             apply_overrides(spec, [bad])
 
