@@ -6,10 +6,12 @@
 # about 2 % and 9 % of it (the paper: "a lower-order perturbation"), under both shapings,
 # 3 seeds each, 12 members in one program, at the reduced AntMaze setting of
 # table1_fast_gpu.yaml, to 2,304k steps, where the earlier runs' S3 and HRAC curves have
-# levelled off. Not yet run. Scaled from the shaping run (10 members: 18.6 s an epoch,
-# 130 s of compile, H200), a first call of 540 s reaches about 2M, a short second the end:
+# levelled off. Ran 2026-12-22 on an H100 in two calls (docs/results.md, "S3's beta"):
+# the plain penalty at beta 5 trained worst and PBRS at beta 5 best, the MDN's dispersion
+# being 10x lower for an ant on its back (beta5_fast_gpu.yaml goes on from there):
 #   SWEEP=experiments/sweeps/beta_scale_fast_gpu.yaml NAME=beta-scale BUFFERS=1 RESUME=auto \
-#     EXTRA="--steps 2304000" bash experiments/gpu_rows.sh antmaze 540
+#     EXTRA="--steps 2304000 --set config.eval_every=4" bash experiments/gpu_rows.sh antmaze 430
+#   (the same with 115: the last 3 epochs)
 algos: [s3]
 seeds: [0, 1, 2]
 hyper:
