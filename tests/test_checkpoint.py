@@ -514,8 +514,12 @@ def test_resuming_a_complete_run_trains_nothing_and_keeps_its_record(full, tmp_p
         np.testing.assert_array_equal(v, full.state[".agent" + k], err_msg=k)
 
 
-def dir_bytes(path: Path) -> int:
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+def saved_arrays(step_dir: Path) -> set[tuple[str, ...]]:
+    """The key paths of the arrays one checkpoint holds, from orbax's metadata. (Not its
+    bytes on disk: those of the same state vary by a tenth from one write to the next.)"""
+    tree = ocp.PyTreeCheckpointer().metadata(step_dir / "default").item_metadata.tree
+    return {tuple(str(getattr(k, "key", k)) for k in path)
+            for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]}
 
 
 def test_a_finished_runs_final_save_may_leave_its_buffers_out(full, resumed, capsys):
@@ -531,7 +535,9 @@ def test_a_finished_runs_final_save_may_leave_its_buffers_out(full, resumed, cap
     assert [reference.holds_buffers(e) for e in kept] == [True] * 3
     reference.close()
     latest = run.run_dir / "checkpoints" / "latest"
-    assert dir_bytes(latest / "2") < dir_bytes(latest / "1")  # (tiny buffers, compressed)
+    saved = {e: saved_arrays(latest / str(e)) for e in (1, 2)}
+    buffers = {p for p in saved[1] if p[0] in ("worker_buffer", "manager_buffer")}
+    assert buffers and saved[2] == saved[1] - buffers  # the buffers' arrays, nothing else
     with pytest.raises(ValueError, match="epoch 2 holds no replay buffers"):
         ckpt.restore(full.abstract, buffers=True)
     _, restored = ckpt.restore(full.abstract)
