@@ -270,7 +270,9 @@ def test_checkpoint_payload_bytes_are_what_a_save_writes(full, tmp_path):
         ckpt.close()
         written[name] = sum(f.stat().st_size for f in
                             (tmp_path / name / "checkpoints" / "latest").rglob("*") if f.is_file())
-    assert written["b"] < written["a"] <= every + 2**20  # + orbax's metadata files
+    # each no larger than its estimate, + orbax's metadata files (not b < a: the bytes of
+    # one state vary by a tenth from write to write, more than the tiny buffers add)
+    assert written["a"] <= every + 2**20 and written["b"] <= every - buffers + 2**20
 
 
 def test_compile_is_timed_apart_from_the_epochs(full):
