@@ -132,6 +132,9 @@ class RunCheckpointer:
                 enable_async_checkpointing=False,
             ),
         )
+        # (best, epoch) -> whether that checkpoint holds buffers: what this object wrote
+        # or has read from a checkpoint's metadata, so a resume reads it once
+        self._holds: dict[tuple[bool, int], bool] = {}
 
     @staticmethod
     def _without_buffers(state):
@@ -159,9 +162,11 @@ class RunCheckpointer:
         :func:`s3jax.run.run_population`); default ``save_buffers``."""
         buffers = self.save_buffers if buffers is None else buffers and self.save_buffers
         self.latest.save(epoch, args=ocp.args.StandardSave(self._payload(state, buffers)))
+        self._holds[False, epoch] = buffers
         if success is not None and np.isfinite(success):
             self.best.save(epoch, args=ocp.args.StandardSave(self._without_buffers(state)),
                            metrics={"success": float(success)})
+            self._holds[True, epoch] = False
         self.latest.wait_until_finished()
         self.best.wait_until_finished()
 
@@ -172,6 +177,8 @@ class RunCheckpointer:
         """Whether the checkpoint of ``epoch`` holds replay buffers (from its metadata:
         no array is read). A run saved with ``save_buffers`` holds them in every latest
         checkpoint but, with ``final_buffers`` off, its finished run's final one."""
+        if (best, epoch) in self._holds:
+            return self._holds[best, epoch]
         mngr = self.best if best else self.latest
         path = Path(mngr.directory) / str(epoch) / "default"
         # orbax warns (through absl's logger) that the item, unlike its step, has no
@@ -183,7 +190,8 @@ class RunCheckpointer:
             tree = ocp.PyTreeCheckpointer().metadata(path).item_metadata.tree
         finally:
             absl.setLevel(level)
-        return tree.get("worker_buffer") is not None
+        self._holds[best, epoch] = tree.get("worker_buffer") is not None
+        return self._holds[best, epoch]
 
     def restore(self, template, epoch: int | None = None, best: bool = False,
                 buffers: bool | None = None):

@@ -524,7 +524,8 @@ def saved_arrays(step_dir: Path) -> set[tuple[str, ...]]:
             for path, _ in jax.tree_util.tree_flatten_with_path(tree)[0]}
 
 
-def test_a_finished_runs_final_save_may_leave_its_buffers_out(full, resumed, capsys):
+def test_a_finished_runs_final_save_may_leave_its_buffers_out(full, resumed, capsys,
+                                                             monkeypatch):
     """The run trains as before (``test_resume_is_bit_exact``); only its final checkpoint
     lacks the buffers, which a restore asked for names; resuming it at its length
     restores the rest and trains nothing."""
@@ -532,7 +533,15 @@ def test_a_finished_runs_final_save_may_leave_its_buffers_out(full, resumed, cap
     ckpt = RunCheckpointer(run.run_dir)
     kept = sorted(ckpt.latest.all_steps())
     assert kept == [0, 1, 2]
+    reads = []
+    read = ocp.PyTreeCheckpointer.metadata
+    monkeypatch.setattr(ocp.PyTreeCheckpointer, "metadata",
+                        lambda self, path: reads.append(path) or read(self, path))
     assert [ckpt.holds_buffers(e) for e in kept] == [True, True, False]
+    assert len(reads) == 3
+    assert [ckpt.holds_buffers(e) for e in kept] == [True, True, False]
+    assert len(reads) == 3  # each checkpoint's metadata read once (a resume asks twice)
+    monkeypatch.undo()
     reference = RunCheckpointer(full.run_dir)
     assert [reference.holds_buffers(e) for e in kept] == [True] * 3
     reference.close()
