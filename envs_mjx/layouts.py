@@ -118,9 +118,9 @@ ANTPUSH = Layout(
     world_low=(-12.0, -4.0),
     world_high=(12.0, 20.0),
 )
-# AntFall block z range: SPEC [-4, 0]; the upper limit is raised to 0.1 because with
-# margins the resting block sits ~0.02 above z=0 and the limit then jams it
-# (docs: envs_mjx/README.md, "AntFall block z range").
+# AntFall block z range: SPEC [-4, 0]; the upper limit is raised to 0.1 because under a
+# margin on every geom the resting block sat ~0.02 above z=0 and the limit jammed it, and
+# at [-4, 0] the scripted drag still hangs it on the far edge (envs_mjx/README.md).
 ANTFALL_BLOCK_Z_RANGE = (-WALL_HEIGHT, 0.1)
 ANTFALL = Layout(
     name="antfall",

@@ -17,7 +17,13 @@ import numpy as np
 from envs_mjx.layouts import CHASM, WALL, WALL_HEIGHT, Block, Layout, S
 
 ANT_Z = 0.75  # torso height above the ground the ant stands on
-GEOM_MARGIN = 0.01
+# HIRO's geoms carry margin 0.01, and the MuJoCo it ran (1.50) gave a pair the larger of
+# its two margins: 0.01. MuJoCo >= 3 and MJX give a pair the sum (README: "Contact margins").
+PAIR_MARGIN = 0.01
+GEOM_MARGIN = 0.01  # every geom's margin under margins="every_geom" (the SPEC's MJCF text)
+# A limited slide is soft: a shoved AntFall block overshoots its y limit of 8 by up to
+# 1.75 (README: "Blocks"), so a block's reach extends this far past each slide limit.
+SLIDE_OVERSHOOT = 2.0
 CONTROL_DT = 0.1  # seconds per control step (SPEC 1: 5 physics steps of 0.02)
 # contype/conaffinity bits: ant geoms carry ANT_BIT in contype only (no self-collision);
 # static geoms (floor, wall/platform boxes) carry it in conaffinity; block k uses bit 2**(k+1).
@@ -54,6 +60,15 @@ class PhysicsConfig:
     solimp: the default geom solimp, three numbers as MJCF writes them; None is the
       SPEC's: ".995 .995 .01" in a maze with a movable block (ant geoms included),
       ".8 .8 .01" without. Another value is a physics study, not the benchmark.
+    margins: how contact margins are set (README: "Contact margins"). 'floor': margin
+      PAIR_MARGIN on the floor plane only, so every floor pair has HIRO's 0.01 and every
+      pair with a box (walls, platforms, blocks) has none; MJX's box colliders report a
+      contact only once the geoms overlap, so a margin on a box pair makes its contact
+      switch on already a margin deep and flicker (an AntFall ant standing on its
+      platform hops, in contact on half its steps). 'hiro': PAIR_MARGIN / 2 on every
+      geom, so every pair has HIRO's 0.01 (C MuJoCo's reference; MJX's box pairs
+      flicker). 'every_geom': GEOM_MARGIN on every geom, the SPEC's MJCF text as MuJoCo 4
+      and MJX compile it: pairs of 0.02, and the flicker (every run before 2026-12-22).
     matmul_precision: the float32 matmul precision MJX's step is traced under (not part
       of the MJCF): 'highest' asks for full float32, the numerics the CPU tests check
       (the networks' matmuls keep JAX's default); 'default' is JAX's, which on H100/H200
@@ -72,7 +87,16 @@ class PhysicsConfig:
     max_contacts: int | None = None
     solimp: str | None = None
     substeps: int = 5
+    margins: Literal["floor", "hiro", "every_geom"] = "floor"
     matmul_precision: Literal["default", "highest"] = "highest"
+
+    def geom_margin(self) -> float:
+        """The default margin of every geom but the floor."""
+        return {"floor": 0.0, "hiro": PAIR_MARGIN / 2, "every_geom": GEOM_MARGIN}[self.margins]
+
+    def floor_margin(self) -> float:
+        """The floor plane's margin."""
+        return {"floor": PAIR_MARGIN, "hiro": PAIR_MARGIN / 2, "every_geom": GEOM_MARGIN}[self.margins]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,17 +174,22 @@ def static_boxes(layout: Layout, fuse: bool) -> list[Box]:
     return boxes
 
 
-def block_reach(layout: Layout, block: Block) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned box (low, high) the block can ever occupy, given its slide ranges."""
+def block_reach(layout: Layout, block: Block, margin: float = 2 * GEOM_MARGIN
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned box (low, high) the block can ever occupy, given its slide ranges.
+
+    Inflated by the pair margin of the block against a box (`margin`), and past each
+    slide limit by SLIDE_OVERSHOOT, since a soft limit lets a shoved block past it.
+    """
     (cx, cy), half, cz = block_geometry(layout, block)
-    low = np.array([cx, cy, cz]) - half - 2 * GEOM_MARGIN
-    high = np.array([cx, cy, cz]) + half + 2 * GEOM_MARGIN
+    low = np.array([cx, cy, cz]) - half - margin
+    high = np.array([cx, cy, cz]) + half + margin
     for k, axis in enumerate("xyz"):
         if axis in block.slide_ranges:
             rng = block.slide_ranges[axis]
             lo, hi = (-np.inf, np.inf) if rng is None else rng
-            low[k] += lo
-            high[k] += hi
+            low[k] += lo - SLIDE_OVERSHOOT
+            high[k] += hi + SLIDE_OVERSHOOT
     return low, high
 
 
@@ -259,7 +288,9 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     """MJCF of the HIRO ant in `layout` with the physics settings of `config`."""
     pruned = config.contacts == "pruned"
     block_bits = [2 ** (k + 1) for k in range(len(layout.blocks))]
-    reaches = [block_reach(layout, b) for b in layout.blocks]
+    if config.margins not in ("floor", "hiro", "every_geom"):
+        raise ValueError(f"margins must be 'floor', 'hiro' or 'every_geom', got {config.margins!r}")
+    reaches = [block_reach(layout, b, 2 * config.geom_margin()) for b in layout.blocks]
     solimp = config.solimp or (".995 .995 .01" if layout.blocks else ".8 .8 .01")
     if config.substeps < 1:
         raise ValueError(f"substeps must be a positive count, got {config.substeps}")
@@ -284,7 +315,7 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
     floor_aff = ANT_BIT | sum(falling if pruned else block_bits)
     statics.append(
         f'<geom name="floor" type="plane" size="40 40 40" pos="0 0 0" contype="0" '
-        f'conaffinity="{floor_aff}" rgba="0.8 0.9 0.8 1"/>'
+        f'conaffinity="{floor_aff}" margin="{config.floor_margin():g}" rgba="0.8 0.9 0.8 1"/>'
     )
     for n, box in enumerate(static_boxes(layout, fuse=pruned)):
         aff = ANT_BIT
@@ -307,7 +338,7 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
         cone="{config.cone}">{flags}</option>
 {custom}<default>
   <joint limited="true" armature="1" damping="1"/>
-  <geom condim="3" margin="{GEOM_MARGIN}" friction="1 0.5 0.5" solref=".02 1"
+  <geom condim="3" margin="{config.geom_margin():g}" friction="1 0.5 0.5" solref=".02 1"
         solimp="{solimp}" density="5" rgba="0.8 0.6 0.4 1"/>
 </default>
 <worldbody>

@@ -86,6 +86,16 @@ VARIANTS: dict[str, dict] = {
     "rk4, solimp .995": dict(integrator="rk4", iterations=100, ls_iterations=50,
                              solimp=".995 .995 .01"),
     "rk4, solimp .8": dict(integrator="rk4", iterations=100, ls_iterations=50, solimp=".8 .8 .01"),
+    # Contact margins (README: "Contact margins"): the envs' default puts HIRO's pair
+    # margin on floor pairs only; "every geom" is the margin on every geom (pairs of 0.02,
+    # which MJX's box colliders do not honour), as every run before 2026-12-22.
+    "euler, iterations 10 ls 4, margins every geom": dict(integrator="euler", iterations=10,
+                                                         ls_iterations=4, margins="every_geom"),
+    "rk4, margins every geom": dict(integrator="rk4", iterations=100, ls_iterations=50,
+                                    margins="every_geom"),
+    "rk4, HIRO margins": dict(integrator="rk4", iterations=100, ls_iterations=50, margins="hiro"),
+    "euler, iterations 10 ls 4, HIRO margins": dict(integrator="euler", iterations=10,
+                                                   ls_iterations=4, margins="hiro"),
     # Euler at a smaller step: 10 or 20 of 0.01 / 0.005 s per control step.
     "euler, iterations 10 ls 10, 10 substeps": dict(integrator="euler", iterations=10,
                                                    ls_iterations=10, substeps=10),

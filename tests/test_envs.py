@@ -20,8 +20,9 @@ ANTS = ("antmaze", "antpush", "antfall")
 BATCH = 4
 # MJX (float32) vs C MuJoCo (float64), same model and random torques: max |qpos| difference
 MJX_C_TOL_FLIGHT = 1e-3  # ant qpos, 6 control steps, no contacts
-MJX_C_TOL_CONTACT = 5e-2  # ant qpos, 2 control steps through the first floor impact
-MJX_C_TOL_BLOCK = 2.5e-2  # block qpos: 2 geom margins (0.02)
+MJX_C_TOL_CONTACT = 1e-2  # ant qpos, 2 control steps through the first impact (AntPush 0.004)
+MJX_C_TOL_BOX = 1e-3  # ant qpos on AntFall's platforms, 8 control steps (< 5e-5)
+MJX_C_TOL_BLOCK = 1e-3  # block qpos (< 5e-5; 0.017 under a margin on box pairs)
 
 
 # The envs whose MJX step the dragged-ant tests run for 1,200 steps: theirs is compiled
@@ -194,14 +195,83 @@ def test_mjx_matches_c_mujoco_in_flight(compiled: Compiled):
 
 
 def test_mjx_matches_c_mujoco_with_contacts(compiled: Compiled):
-    """Through the reset drop onto the floor. MJX and C contact responses differ slightly
-    at impact (also in float64 with 100 solver iterations; README); measured ant qpos
-    difference after 2 control steps: AntMaze 0.002, AntFall 0.03. Blocks: C lifts a
-    resting block off its support and walls by the two geom margins, MJX's box-box
-    contact does not."""
+    """Through the reset drop onto the ground. MJX's plane contacts respond a little
+    differently from C's at impact (README, "MJX vs C MuJoCo"; after 2 control steps ant
+    qpos differ by 0.0005 on AntMaze's floor, 0.004 on AntPush's); its box contacts at
+    margin 0 as C's do (AntFall's platforms, blocks at rest: < 5e-5)."""
     mjx_q, c_q = mjx_and_c(compiled, lift=0.0, steps=2)
     np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_CONTACT)
     np.testing.assert_allclose(mjx_q[:, 15:], c_q[:, 15:], atol=MJX_C_TOL_BLOCK)
+
+
+@pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
+def test_mjx_matches_c_mujoco_on_box_contacts(compiled: Compiled):
+    """AntFall's ant lands and walks on box platforms: 8 control steps of random torques
+    agree to float32 (< 5e-5). Under a margin on box pairs, which MJX's box colliders
+    ignore until the geoms overlap, they parted by 0.03, 0.15 and 0.39 after 2, 4 and 8."""
+    mjx_q, c_q = mjx_and_c(compiled, lift=0.0, steps=8)
+    assert c_q[:, 2].min() < 4.55  # landed: torso below its 4.62 of first contact
+    np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_BOX)
+
+
+@pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
+def test_mjx_ant_stands_on_the_antfall_platform_as_c_mujoco_does(compiled: Compiled):
+    """The ant stands on a box (AntFall's platform), where MJX's collider reports a
+    contact only once the geoms overlap. With a margin on box pairs (the models before
+    2026-12-22: 0.02) its contacts switched on a margin deep and the standing ant hopped,
+    on the platform in half its physics steps and 0.05 lower than in C (README: "Contact
+    margins"); with none, zero torques hold it as still as C MuJoCo does, as high."""
+    env = compiled.env
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(8), BATCH))
+    start = state.pipeline_state
+    zero = jnp.zeros((BATCH, env.action_size))
+    z_mjx = []
+    for _ in range(60):
+        state = compiled.step(state, zero)
+        z_mjx.append(np.asarray(state.pipeline_state.qpos[:, 2]))
+    m, d = env.mj_model, mujoco.MjData(env.mj_model)
+    z_c = []
+    for b in range(BATCH):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:] = np.asarray(start.qpos[b]), np.asarray(start.qvel[b])
+        z_c.append([])
+        for _ in range(60):
+            mujoco.mj_step(m, d, nstep=5)
+            z_c[-1].append(d.qpos[2])
+    z_mjx, z_c = np.stack(z_mjx)[40:], np.asarray(z_c).T[40:]  # (20, BATCH), settled
+    assert np.abs(z_mjx.mean(0) - z_c.mean(0)).max() < 0.01, (z_mjx.mean(0), z_c.mean(0))
+    assert z_mjx.std(0).max() < 0.004, z_mjx.std(0)  # the hop: 0.008 in one env's 1,000 steps
+
+
+def test_contact_margins_are_hiros_on_the_floor_and_none_on_boxes():
+    """HIRO's pairs have margin 0.01 (MuJoCo 1.50 took the larger geom margin); MuJoCo 4
+    and MJX add the two, and MJX's box colliders ignore it. The default puts 0.01 on the
+    floor alone; 'hiro' gives every pair 0.01, 'every_geom' every geom 0.01 (pairs 0.02)."""
+    for margins, floor_pair, box_pair in (("floor", 0.01, 0.0), ("hiro", 0.01, 0.01),
+                                          ("every_geom", 0.02, 0.02)):
+        m = envs_mjx.make("antfall", margins=margins).mj_model
+        floor = m.geom("floor").id
+        others = [g for g in range(m.ngeom) if g != floor]
+        assert m.geom_margin[floor] + m.geom_margin[m.geom("torso_geom").id] == pytest.approx(floor_pair)
+        assert 2 * m.geom_margin[others] == pytest.approx(np.full(len(others), box_pair))
+    with pytest.raises(ValueError, match="margins"):
+        envs_mjx.make("antfall", margins="max")
+
+
+def test_antfall_block_past_its_limit_hangs_on_the_far_platform():
+    """A shoved block overshoots its soft y limit of 8 (README, "Blocks"); past 8.04 its
+    north edge is over the far platform, which holds it up, as in HIRO. The block's reach
+    once ended at its nominal limit, so the far platform did not collide with it, and a
+    block pushed past the limit sank through the platform's edge into the chasm."""
+    m = envs_mjx.make("antfall").mj_model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetData(m, d)
+    d.qpos[:2] = [0.0, -2.0]  # ant out of the way
+    d.qpos[15] = 7.0
+    d.xfrc_applied[m.body("block_0").id, 1] = 1.0  # a hard, sustained shove north
+    mujoco.mj_step(m, d, nstep=5 * 100)
+    assert d.qpos[15] > 8.04, d.qpos[15:17]  # past the limit
+    assert d.qpos[16] > -0.5, d.qpos[15:17]  # held at platform height by the far edge
 
 
 # ---------------------------------------------------------------- make()
@@ -484,7 +554,8 @@ def test_ant_on_its_back_rests_lower_than_upright():
     )
     assert up_up > 0.99 and up_back < -0.9
     assert 0.25 < z_up - z_back < 0.4, (z_up, z_back)
-    assert z_back - env.layout.height_offset == pytest.approx(0.27, abs=0.02)
+    # 0.27 under the 0.02 box-pair margin of the models before 2026-12-22
+    assert z_back - env.layout.height_offset == pytest.approx(0.25, abs=0.01)
 
 
 def test_antfall_fallen_block_carries_the_ant():
