@@ -30,6 +30,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+import envs_mjx
 from s3jax.config import Hyper, TrainConfig, env_overrides_from
 
 # Fields a resumed run may change without invalidating the saved state.
@@ -57,13 +58,24 @@ def config_from_record(record: dict) -> tuple[TrainConfig, list[Hyper], list[str
     return TrainConfig(**raw), [Hyper(**h) for h in record["hypers"]], list(record["labels"])
 
 
+# Env config fields added since runs were recorded, with the value every run before the
+# field ran: a record without one rebuilds and compares as it trained.
+# margins (2026-12-22): margin 0.01 on every geom before (envs_mjx/README.md, "Contact margins").
+ENV_FIELDS_SINCE = {"margins": "every_geom"}
+
+
+def recorded_env_config(record: dict) -> dict:
+    """The env config fields a run recorded (``env_config``, every field; a record from
+    before it: its ``env_overrides``), with fields added since at the value it ran."""
+    fields = {f.name for f in dataclasses.fields(envs_mjx.config_of(record["config"]["env"]))}
+    recorded = record.get("env_config", dict(env_overrides_from(record["config"]["env_overrides"])))
+    return {**{k: v for k, v in ENV_FIELDS_SINCE.items() if k in fields}, **recorded}
+
+
 def recorded_env_overrides(record: dict) -> tuple[tuple[str, Any], ...]:
     """The overrides that rebuild a run's env as it trained: every field of the env
-    config it recorded (``env_config``), so a default changed since does not apply; a
-    record from before ``env_config`` gives its ``env_overrides``."""
-    if "env_config" in record:
-        return env_overrides_from(record["env_config"])
-    return env_overrides_from(record["config"]["env_overrides"])
+    config it recorded, so a default changed since does not apply (`recorded_env_config`)."""
+    return env_overrides_from(recorded_env_config(record))
 
 
 def field_diffs(a: dict, b: dict, skip: tuple[str, ...] = (), prefix: str = "",
@@ -80,7 +92,8 @@ def setting_diffs(a: dict, b: dict, skip: tuple[str, ...] = (),
     where both recorded it, the physics of their env config, defaults included."""
     diffs = field_diffs(a["config"], b["config"], skip=skip, names=names)
     if "env_config" in a and "env_config" in b:
-        diffs += field_diffs(a["env_config"], b["env_config"], prefix="env_config.", names=names)
+        diffs += field_diffs(recorded_env_config(a), recorded_env_config(b),
+                             prefix="env_config.", names=names)
     return diffs
 
 

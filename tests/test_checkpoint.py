@@ -417,6 +417,28 @@ def test_the_env_config_a_run_trained_with_is_kept_and_checked(stopped, tmp_path
     assert time.time() - t0 < 5
 
 
+def test_a_record_from_before_a_physics_field_compares_and_rebuilds_as_it_ran():
+    """A field added to the Ant envs' config since a run was recorded reads, for that
+    run, as the physics it ran (``ENV_FIELDS_SINCE``): a record without ``margins`` ran
+    margin 0.01 on every geom, so it is refused under today's default, resumes under
+    ``margins=every_geom``, and rebuilds its env with it. PointMaze has no such field."""
+    import envs_mjx
+    from s3jax.checkpoint import recorded_env_config, recorded_env_overrides, setting_diffs
+    from s3jax.config import TrainConfig
+
+    config = json.loads(json.dumps(dataclasses.asdict(TrainConfig(env="antfall")), default=list))
+    now = json.loads(json.dumps(dataclasses.asdict(envs_mjx.config_of("antfall")), default=list))
+    before = {"config": config, "env_config": {k: v for k, v in now.items() if k != "margins"}}
+    assert recorded_env_config(before)["margins"] == "every_geom"
+    assert dict(recorded_env_overrides(before))["margins"] == "every_geom"
+    assert setting_diffs(before, {"config": config, "env_config": now}) == [
+        "env_config.margins: saved 'every_geom' vs now 'floor'"]
+    assert setting_diffs(before, {"config": config,
+                                  "env_config": {**now, "margins": "every_geom"}}) == []
+    point = json.loads(json.dumps(dataclasses.asdict(TrainConfig(env="pointmaze")), default=list))
+    assert "margins" not in recorded_env_config({"config": point, "env_config": {}})
+
+
 # ----------------------------------------------------------------------------- 4. NaN / inf
 def test_divergence_stops_with_nonfinite_error(stopped, tmp_path):
     """adjacency_lr 1e30 blows the embedding up when it is first trained (end of epoch 1)."""
