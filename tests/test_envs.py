@@ -21,6 +21,7 @@ BATCH = 4
 # MJX (float32) vs C MuJoCo (float64), same model and random torques: max |qpos| difference
 MJX_C_TOL_FLIGHT = 1e-3  # ant qpos, 6 control steps, no contacts
 MJX_C_TOL_CONTACT = 1e-2  # ant qpos, 2 control steps through the first impact (AntPush 0.004)
+MJX_C_TOL_FLOOR = 5e-2  # torso, 3 control steps on the floor plane (AntMaze 0.013)
 MJX_C_TOL_BOX = 1e-3  # ant qpos on AntFall's platforms, 8 control steps (< 5e-5)
 MJX_C_TOL_BLOCK = 1e-3  # block qpos (< 5e-5; 0.017 under a margin on box pairs)
 
@@ -760,6 +761,6 @@ def test_envs_physics_check_mjx_backend_steps_the_same_rollouts_as_c_mujoco():
     c = check.run_variant("c", "antmaze", variant, starts, noise, torques, pushes, 0.0)
     m = check.run_variant_mjx("antmaze", variant, starts, noise, torques, pushes, 0.0)
     assert m["xyz"].shape == c["xyz"].shape == (2, 3, 3)
-    np.testing.assert_allclose(m["xyz"], c["xyz"], atol=MJX_C_TOL_CONTACT)
+    np.testing.assert_allclose(m["xyz"], c["xyz"], atol=MJX_C_TOL_FLOOR)
     assert m["upright"].all() and c["upright"].all()
     assert m["pen"].shape == c["pen"].shape == (2,) and np.all(m["pen"] >= 0)
