@@ -8,6 +8,7 @@ trip over block joints) and `pipeline_state` is the plain `mjx.Data`.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +16,7 @@ import mujoco
 from brax.envs.base import Env, State
 from mujoco import mjx
 
+from envs_mjx.contact_frames import capsule_frames
 from envs_mjx.layouts import Layout
 from envs_mjx.mjcf import PhysicsConfig, build_model, build_xml
 
@@ -55,12 +57,16 @@ def default_config(task: str | None = None) -> PhysicsConfig:
     return PhysicsConfig(max_contacts=CONTACT_CAPS.get(task))
 
 
-def physics_precision(config: PhysicsConfig) -> contextlib.AbstractContextManager:
+@contextlib.contextmanager
+def physics_context(config: PhysicsConfig) -> Iterator[None]:
     """The context MJX calls are traced under: ``config.matmul_precision`` for every dot
-    of the physics, leaving the networks' matmuls at JAX's default."""
-    if config.matmul_precision == "default":
-        return contextlib.nullcontext()
-    return jax.default_matmul_precision(config.matmul_precision)
+    of the physics, leaving the networks' matmuls at JAX's default, and the plane-capsule
+    contact frames of ``config.capsule_frames`` (contact_frames.py)."""
+    with contextlib.ExitStack() as stack:
+        if config.matmul_precision != "default":
+            stack.enter_context(jax.default_matmul_precision(config.matmul_precision))
+        stack.enter_context(capsule_frames(config.capsule_frames))
+        yield
 
 
 class AntMazeEnv(Env):
@@ -113,7 +119,7 @@ class AntMazeEnv(Env):
         # forces and contacts from qpos/qvel, and a full mjx.forward here would double
         # the compile time of every program that resets.
         data = mjx.make_data(self.mjx_model).replace(qpos=qpos, qvel=qvel)
-        with physics_precision(self.config):
+        with physics_context(self.config):
             data = mjx.kinematics(self.mjx_model, data)
         goal = jax.random.uniform(
             k_goal, (self.goal_dims,), minval=self.goal_low, maxval=self.goal_high
@@ -137,7 +143,7 @@ class AntMazeEnv(Env):
         data = state.pipeline_state.replace(ctrl=ctrl)
         def substep(_, carry):
             d, most = carry
-            with physics_precision(self.config):
+            with physics_context(self.config):
                 d = mjx.step(self.mjx_model, d)
             return d, jnp.maximum(most, contacts_within_margin(d))
 

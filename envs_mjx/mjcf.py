@@ -69,6 +69,12 @@ class PhysicsConfig:
       geom, so every pair has HIRO's 0.01 (C MuJoCo's reference; MJX's box pairs
       flicker). 'every_geom': GEOM_MARGIN on every geom, the SPEC's MJCF text as MuJoCo 4
       and MJX compile it: pairs of 0.02, and the flicker (every run before 2026-12-22).
+    capsule_frames: the friction frames MJX gives plane-capsule contacts (not part of the
+      MJCF; MJX only, README: "Contact frames"). 'c': the capsule's axis projected on the
+      plane, as C MuJoCo sets them (envs_mjx/contact_frames.py); 'mjx': MJX 3.17's own,
+      the world y axis for a capsule steeper than 60 degrees, which every ant foot on the
+      floor is, turning its friction pyramid 45 degrees from C's (every run before
+      2026-12-23).
     matmul_precision: the float32 matmul precision MJX's step is traced under (not part
       of the MJCF): 'highest' asks for full float32, the numerics the CPU tests check
       (the networks' matmuls keep JAX's default); 'default' is JAX's, which on H100/H200
@@ -88,6 +94,7 @@ class PhysicsConfig:
     solimp: str | None = None
     substeps: int = 5
     margins: Literal["floor", "hiro", "every_geom"] = "floor"
+    capsule_frames: Literal["c", "mjx"] = "c"
     matmul_precision: Literal["default", "highest"] = "highest"
 
     def geom_margin(self) -> float:
@@ -298,6 +305,8 @@ def build_xml(layout: Layout, config: PhysicsConfig) -> str:
         raise ValueError(f"solimp must be three numbers (dmin dmax width), got {solimp!r}")
     if config.matmul_precision not in ("default", "highest"):
         raise ValueError(f"matmul_precision must be 'default' or 'highest', got {config.matmul_precision!r}")
+    if config.capsule_frames not in ("c", "mjx"):
+        raise ValueError(f"capsule_frames must be 'c' or 'mjx', got {config.capsule_frames!r}")
     flags = "" if config.eulerdamp else '<flag eulerdamp="disable"/>'
     if config.max_contacts is not None and config.max_contacts < 1:
         raise ValueError(f"max_contacts must be a positive count or None, got {config.max_contacts}")

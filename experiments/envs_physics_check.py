@@ -217,7 +217,7 @@ def run_variant_mjx(layout_name, overrides, starts_, noise, torques, pushes, per
     from mujoco import mjx
 
     import envs_mjx
-    from envs_mjx.ant_maze import physics_precision
+    from envs_mjx.ant_maze import physics_context
 
     env = envs_mjx.make(layout_name, **overrides)
     m, mx, n = env.mj_model, env.mjx_model, env.n_frames
@@ -231,7 +231,7 @@ def run_variant_mjx(layout_name, overrides, starts_, noise, torques, pushes, per
         d = mjx.make_data(mx).replace(qpos=qpos, xfrc_applied=xfrc)
 
         def control_step(d, ctrl):
-            with physics_precision(env.config):
+            with physics_context(env.config):
                 d = jax.lax.fori_loop(0, n, lambda _, d: mjx.step(mx, d), d.replace(ctrl=ctrl))
             c = d._impl.contact
             on_wall = wall[c.geom[:, 0]] | wall[c.geom[:, 1]]

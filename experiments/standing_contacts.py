@@ -23,7 +23,7 @@ if __package__ in (None, ""):  # run as a file: import envs_mjx from this checko
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import envs_mjx
-from envs_mjx.ant_maze import physics_precision
+from envs_mjx.ant_maze import physics_context
 
 MARGINS = ("every_geom", "floor", "hiro")
 
@@ -40,7 +40,7 @@ def stand_mjx(env, steps: int) -> tuple[np.ndarray, np.ndarray]:
             d = mjx.step(env.mjx_model, d)
             return d, (d.qpos[2], contacts_within_margin(d))
 
-        with physics_precision(env.config):
+        with physics_context(env.config):
             return jax.lax.scan(body, d, None, length=steps)[1]
 
     z, n = jax.jit(run)(mjx.make_data(env.mjx_model))

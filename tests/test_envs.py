@@ -14,15 +14,15 @@ from mujoco import mjx
 
 import envs_mjx
 from envs_mjx.layouts import CHASM, WALL, S, get_layout
+from envs_mjx.mjcf import substeps_of
 from envs_mjx.scripted import SOLUTION_PATHS, drag_c, drag_force
 
 ANTS = ("antmaze", "antpush", "antfall")
 BATCH = 4
 # MJX (float32) vs C MuJoCo (float64), same model and random torques: max |qpos| difference
 MJX_C_TOL_FLIGHT = 1e-3  # ant qpos, 6 control steps, no contacts
-MJX_C_TOL_CONTACT = 1e-2  # ant qpos, 2 control steps through the first impact (AntPush 0.004)
-MJX_C_TOL_FLOOR = 5e-2  # torso, 3 control steps on the floor plane (AntMaze 0.013)
-MJX_C_TOL_BOX = 1e-3  # ant qpos on AntFall's platforms, 8 control steps (< 5e-5)
+MJX_C_TOL_CONTACT = 1e-3  # ant qpos, 8 control steps through landing and walking (< 3e-5)
+MJX_C_TOL_FLOOR = 1e-3  # torso, 3 control steps on the floor plane (8e-7; 0.013 under MJX's own frames)
 MJX_C_TOL_BLOCK = 1e-3  # block qpos (< 5e-5; 0.017 under a margin on box pairs)
 
 
@@ -164,9 +164,10 @@ def test_mjx_ant_stays_out_of_walls(compiled: Compiled):
     assert not torso_in_wall_cell(name, np.stack(xy)).any()
 
 
-def mjx_and_c(compiled: Compiled, lift: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
+def mjx_and_c(compiled: Compiled, lift: float, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """qpos (BATCH, nq) after `steps` control steps of the same random torques from the
-    same reset state (torso lifted by `lift`), by the compiled env step and by mj_step."""
+    same reset state (torso lifted by `lift`), by the compiled env step and by mj_step,
+    and whether each C rollout's ant had a contact within margin on some physics step."""
     env = compiled.env
     state = compiled.reset(jax.random.split(jax.random.PRNGKey(6), BATCH))
     data = state.pipeline_state
@@ -176,43 +177,41 @@ def mjx_and_c(compiled: Compiled, lift: float, steps: int) -> tuple[np.ndarray, 
     for a in actions:
         state = compiled.step(state, a)
     m, d = env.mj_model, mujoco.MjData(env.mj_model)
-    c_qpos = []
+    ant = m.body_rootid[m.geom_bodyid] == m.body("torso").id  # per geom
+    c_qpos, touched = [], []
     for b in range(BATCH):
         mujoco.mj_resetData(m, d)
         d.qpos[:], d.qvel[:] = np.asarray(start.qpos[b]), np.asarray(start.qvel[b])
+        touched.append(False)
         for a in actions:
             d.ctrl[:] = np.asarray(a[b])
-            mujoco.mj_step(m, d, nstep=5)
+            for _ in range(substeps_of(m)):
+                mujoco.mj_step(m, d)
+                touched[-1] |= any(c.dist < c.includemargin and ant[c.geom].any()
+                                   for c in (d.contact[i] for i in range(d.ncon)))
         c_qpos.append(d.qpos.copy())
-    return np.asarray(state.pipeline_state.qpos), np.stack(c_qpos)
+    return np.asarray(state.pipeline_state.qpos), np.stack(c_qpos), np.asarray(touched)
 
 
 def test_mjx_matches_c_mujoco_in_flight(compiled: Compiled):
     """Without contacts (ant lifted 3 m; it lands after ~8 control steps) mjx.step and
     mj_step agree to float32 accuracy (measured <= 1e-5): actuation, joint limits,
     damping and Euler are the same."""
-    mjx_q, c_q = mjx_and_c(compiled, lift=3.0, steps=6)
+    mjx_q, c_q, touched = mjx_and_c(compiled, lift=3.0, steps=6)
+    assert not touched.any()
     np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_FLIGHT)
 
 
 def test_mjx_matches_c_mujoco_with_contacts(compiled: Compiled):
-    """Through the reset drop onto the ground. MJX's plane contacts respond a little
-    differently from C's at impact (README, "MJX vs C MuJoCo"; after 2 control steps ant
-    qpos differ by 0.0005 on AntMaze's floor, 0.004 on AntPush's); its box contacts at
-    margin 0 as C's do (AntFall's platforms, blocks at rest: < 5e-5)."""
-    mjx_q, c_q = mjx_and_c(compiled, lift=0.0, steps=2)
+    """The reset drop onto the floor (AntFall: its box platform) and 8 control steps of
+    random torques: MJX and C agree to float32 (measured < 3e-5). Two MJX defects made
+    them part by 0.2-0.4 within these 8 steps (README, "MJX vs C MuJoCo"): its box
+    colliders ignore a margin (models before 2026-12-22), and its plane-capsule frames
+    turn each foot's friction pyramid (envs_mjx/contact_frames.py)."""
+    mjx_q, c_q, touched = mjx_and_c(compiled, lift=0.0, steps=8)
+    assert touched.all()
     np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_CONTACT)
     np.testing.assert_allclose(mjx_q[:, 15:], c_q[:, 15:], atol=MJX_C_TOL_BLOCK)
-
-
-@pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
-def test_mjx_matches_c_mujoco_on_box_contacts(compiled: Compiled):
-    """AntFall's ant lands and walks on box platforms: 8 control steps of random torques
-    agree to float32 (< 5e-5). Under a margin on box pairs, which MJX's box colliders
-    ignore until the geoms overlap, they parted by 0.03, 0.15 and 0.39 after 2, 4 and 8."""
-    mjx_q, c_q = mjx_and_c(compiled, lift=0.0, steps=8)
-    assert c_q[:, 2].min() < 4.55  # landed: torso below its 4.62 of first contact
-    np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_BOX)
 
 
 @pytest.mark.parametrize("compiled", ["antfall"], indirect=True)
@@ -342,8 +341,6 @@ def test_solimp_default_is_the_specs_and_can_be_swapped():
 def test_substeps_keep_the_control_step_at_a_tenth_of_a_second():
     """``substeps=`` splits the 0.1 s control step finer (SPEC: 5 of 0.02); the env steps
     that many times and the C-MuJoCo scripts read it off the model; 0 is refused."""
-    from envs_mjx.mjcf import substeps_of
-
     env = envs_mjx.make("antfall", substeps=10)
     assert env.mj_model.opt.timestep == pytest.approx(0.01)
     assert env.n_frames == 10 and env.dt == pytest.approx(0.1)

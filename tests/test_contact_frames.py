@@ -1,0 +1,109 @@
+"""Plane-capsule contact frames (envs_mjx/contact_frames.py): C MuJoCo's, in MJX."""
+
+from __future__ import annotations
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+from mujoco.mjx._src import collision_driver
+
+import envs_mjx
+from envs_mjx import contact_frames
+
+# Capsules resting on a plane at these angles from it (degrees) and headings: MJX's own
+# collider keeps the projected axis only below 60 degrees; the ant's feet are steeper.
+TILTS = (10.0, 45.0, 59.0, 61.0, 75.0, 89.0)
+HEADING = 30.0
+RADIUS, HALF = 0.08, 0.2
+
+
+def axis_angle(axis, degrees: float) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_axisAngle2Quat(quat, np.asarray(axis, float), np.radians(degrees))
+    return quat
+
+
+def capsules_on_a_plane() -> mujoco.MjModel:
+    """One free capsule per tilt, its lower end 1 mm into the floor, spread along x."""
+    bodies = []
+    for i, tilt in enumerate(TILTS):
+        # the capsule's axis (its z) tipped over by 90 - tilt about y, then turned by HEADING about z
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, axis_angle([0, 0, 1], HEADING), axis_angle([0, 1, 0], 90 - tilt))
+        z = RADIUS + HALF * np.sin(np.radians(tilt)) - 0.001
+        bodies.append(f'<body pos="{i} 0 {z}" quat="{" ".join(map(str, quat))}"><freejoint/>'
+                      f'<geom type="capsule" size="{RADIUS} {HALF}"/></body>')
+    xml = ('<mujoco><worldbody><geom name="floor" type="plane" size="20 20 1"/>'
+           + "".join(bodies) + "</worldbody></mujoco>")
+    return mujoco.MjModel.from_xml_string(xml)
+
+
+def mjx_contacts(m: mujoco.MjModel, setting: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frames, dist, pos) of MJX's contacts within margin, traced under `setting`; a
+    fresh function per setting, since the swap is invisible to JAX's trace cache."""
+    with contact_frames.capsule_frames(setting):
+        d = jax.jit(lambda mx, dx: mjx.forward(mx, dx))(mjx.put_model(m), mjx.make_data(m))
+    c = d._impl.contact
+    touching = np.asarray(c.dist) < 0
+    return np.asarray(c.frame)[touching], np.asarray(c.dist)[touching], np.asarray(c.pos)[touching]
+
+
+def c_contacts(m: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    cons = [d.contact[i] for i in range(d.ncon)]
+    return (np.stack([c.frame.reshape(3, 3) for c in cons]), np.array([c.dist for c in cons]),
+            np.stack([c.pos for c in cons]))
+
+
+def by_x(frames, dist, pos):
+    order = np.argsort(pos[:, 0])
+    return frames[order], dist[order], pos[order]
+
+
+def test_c_frames_match_c_mujoco_at_every_tilt():
+    """Every capsule touches with its lower end: one contact each, and under 'c' MJX's
+    frame, distance and point are C's (float32) at every tilt, the steep ones included."""
+    m = capsules_on_a_plane()
+    c_frames, c_dist, c_pos = by_x(*c_contacts(m))
+    x_frames, x_dist, x_pos = by_x(*mjx_contacts(m, "c"))
+    assert len(c_dist) == len(x_dist) == len(TILTS)
+    np.testing.assert_allclose(x_dist, c_dist, atol=1e-6)
+    np.testing.assert_allclose(x_pos, c_pos, atol=1e-6)
+    np.testing.assert_allclose(x_frames, c_frames, atol=1e-5)
+    heading = np.radians(HEADING)  # C's tangent: the capsule's axis on the plane
+    np.testing.assert_allclose(np.abs(c_frames[:, 1, :2] @ [np.cos(heading), np.sin(heading)]),
+                               1.0, atol=1e-6)
+
+
+def test_mjx_setting_is_mjx_own_collider_and_the_table_is_restored():
+    """'mjx' traces MJX's own plane-capsule collider (every run before 2026-12-23), which
+    differs from C's only above 60 degrees; either context leaves MJX's table as it was,
+    nested or not, and on an error."""
+    key = (mjx.GeomType.PLANE, mjx.GeomType.CAPSULE)
+    table = collision_driver._COLLISION_FUNC
+    own = table[key]
+    m = capsules_on_a_plane()
+    c_frames, _, c_pos = by_x(*c_contacts(m))
+    x_frames, _, _ = by_x(*mjx_contacts(m, "mjx"))
+    steep = np.array(TILTS) > 60
+    np.testing.assert_allclose(x_frames[~steep], c_frames[~steep], atol=1e-5)
+    assert np.abs(x_frames[steep] - c_frames[steep]).max() > 0.1
+    with contact_frames.capsule_frames("c"):
+        assert table[key] is contact_frames.plane_capsule
+        with contact_frames.capsule_frames("mjx"):
+            assert table[key] is own
+        assert table[key] is contact_frames.plane_capsule
+    assert table[key] is own
+    with pytest.raises(KeyError), contact_frames.capsule_frames("c"):
+        raise KeyError("inside")
+    assert table[key] is own
+
+
+def test_unknown_capsule_frames_is_a_clear_error():
+    with pytest.raises(ValueError, match="capsule_frames"):
+        envs_mjx.make("antmaze", capsule_frames="pyramid")
+    with pytest.raises(ValueError, match="capsule_frames"), contact_frames.capsule_frames("C"):
+        pass
