@@ -61,7 +61,8 @@ def config_from_record(record: dict) -> tuple[TrainConfig, list[Hyper], list[str
 # Env config fields added since runs were recorded, with the value every run before the
 # field ran: a record without one rebuilds and compares as it trained.
 # margins (2026-12-22): margin 0.01 on every geom before (envs_mjx/README.md, "Contact margins").
-ENV_FIELDS_SINCE = {"margins": "every_geom"}
+# capsule_frames (2026-12-23): MJX's own plane-capsule frames before ("Contact frames").
+ENV_FIELDS_SINCE = {"margins": "every_geom", "capsule_frames": "mjx"}
 
 
 def recorded_env_config(record: dict) -> dict:

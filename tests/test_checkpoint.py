@@ -420,23 +420,33 @@ def test_the_env_config_a_run_trained_with_is_kept_and_checked(stopped, tmp_path
 def test_a_record_from_before_a_physics_field_compares_and_rebuilds_as_it_ran():
     """A field added to the Ant envs' config since a run was recorded reads, for that
     run, as the physics it ran (``ENV_FIELDS_SINCE``): a record without ``margins`` ran
-    margin 0.01 on every geom, so it is refused under today's default, resumes under
-    ``margins=every_geom``, and rebuilds its env with it. PointMaze has no such field."""
+    margin 0.01 on every geom, one without ``capsule_frames`` MJX's own frames, so it is
+    refused under today's defaults, resumes under the old values, and rebuilds its env
+    with them. A record of 2026-12-22 has margins and not capsule_frames. PointMaze has
+    neither field."""
     import envs_mjx
     from s3jax.checkpoint import recorded_env_config, recorded_env_overrides, setting_diffs
     from s3jax.config import TrainConfig
 
     config = json.loads(json.dumps(dataclasses.asdict(TrainConfig(env="antfall")), default=list))
     now = json.loads(json.dumps(dataclasses.asdict(envs_mjx.config_of("antfall")), default=list))
-    before = {"config": config, "env_config": {k: v for k, v in now.items() if k != "margins"}}
-    assert recorded_env_config(before)["margins"] == "every_geom"
+    new = ("margins", "capsule_frames")
+    before = {"config": config, "env_config": {k: v for k, v in now.items() if k not in new}}
+    assert {k: recorded_env_config(before)[k] for k in new} == {"margins": "every_geom",
+                                                                 "capsule_frames": "mjx"}
     assert dict(recorded_env_overrides(before))["margins"] == "every_geom"
+    assert dict(recorded_env_overrides(before))["capsule_frames"] == "mjx"
     assert setting_diffs(before, {"config": config, "env_config": now}) == [
+        "env_config.capsule_frames: saved 'mjx' vs now 'c'",
         "env_config.margins: saved 'every_geom' vs now 'floor'"]
-    assert setting_diffs(before, {"config": config,
-                                  "env_config": {**now, "margins": "every_geom"}}) == []
+    assert setting_diffs(before, {"config": config, "env_config": {
+        **now, "margins": "every_geom", "capsule_frames": "mjx"}}) == []
+    between = {"config": config, "env_config": {k: v for k, v in now.items() if k != "capsule_frames"}}
+    assert recorded_env_config(between)["margins"] == "floor"
+    assert setting_diffs(between, {"config": config, "env_config": now}) == [
+        "env_config.capsule_frames: saved 'mjx' vs now 'c'"]
     point = json.loads(json.dumps(dataclasses.asdict(TrainConfig(env="pointmaze")), default=list))
-    assert "margins" not in recorded_env_config({"config": point, "env_config": {}})
+    assert not set(new) & set(recorded_env_config({"config": point, "env_config": {}}))
 
 
 # ----------------------------------------------------------------------------- 4. NaN / inf
