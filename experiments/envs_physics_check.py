@@ -96,6 +96,13 @@ VARIANTS: dict[str, dict] = {
     "rk4, HIRO margins": dict(integrator="rk4", iterations=100, ls_iterations=50, margins="hiro"),
     "euler, iterations 10 ls 4, HIRO margins": dict(integrator="euler", iterations=10,
                                                    ls_iterations=4, margins="hiro"),
+    # Plane-capsule contact frames (MJX backend; README: "Contact frames"): the envs' default
+    # is C MuJoCo's; MJX's own turned each foot's friction pyramid, as every run before
+    # 2026-12-23, and before 2026-12-22 with the margin on every geom too.
+    "euler, iterations 10 ls 4, MJX's capsule frames": dict(integrator="euler", iterations=10,
+                                                          ls_iterations=4, capsule_frames="mjx"),
+    "euler, iterations 10 ls 4, MJX's capsule frames, margins every geom": dict(
+        integrator="euler", iterations=10, ls_iterations=4, capsule_frames="mjx", margins="every_geom"),
     # Euler at a smaller step: 10 or 20 of 0.01 / 0.005 s per control step.
     "euler, iterations 10 ls 10, 10 substeps": dict(integrator="euler", iterations=10,
                                                    ls_iterations=10, substeps=10),

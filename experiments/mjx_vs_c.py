@@ -8,7 +8,15 @@ each of `--report` control steps, for each `capsule_frames` setting (README: "Co
 frames"). Chaotic contact dynamics amplify any difference, float32 rounding included,
 so what matters is how early and how fast the two part.
 
+With ``--incline``: a deterministic, non-chaotic comparison of the feet's friction. The
+AntMaze ant at zero torque settles for 2 s, then gravity tilts by each of
+``--tilts`` degrees towards +x (the floor as an incline) for 2 s; printed: how far the
+torso slid down it and its final height, in C and in MJX under each setting, with the
+ant at yaw 0 (its legs along the diagonals, as it starts) and yaw 45 (legs along x and
+y, where C's frames and MJX's own coincide).
+
 Usage: python experiments/mjx_vs_c.py --envs antmaze,antpush,antfall --steps 8
+       python experiments/mjx_vs_c.py --incline
 """
 
 from __future__ import annotations
@@ -63,6 +71,60 @@ def parted(name: str, frames: str, batch: int, steps: int, upside_down: bool, se
     return np.abs(np.stack(mjx_q) - c_q).max(axis=(1, 2))
 
 
+def incline(tilts: list[float], yaws: list[float], frames: list[str], settle: int = 100,
+            slide: int = 100) -> dict[tuple[str, float, float], tuple[float, float]]:
+    """(engine, tilt, yaw) -> (x slid, final torso z): the AntMaze ant at zero torque,
+    `settle` physics steps upright, then `slide` under gravity tilted by `tilt` degrees
+    towards +x. Engines: 'C' and each MJX `capsule_frames` setting."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from envs_mjx.ant_maze import physics_context
+
+    def start(yaw: float) -> np.ndarray:
+        qpos = envs_mjx.make("antmaze").mj_model.qpos0.copy()
+        mujoco.mju_axisAngle2Quat(qpos[3:7], np.array([0.0, 0.0, 1.0]), np.radians(yaw))
+        return qpos
+
+    def gravity(tilt: float) -> np.ndarray:
+        a = np.radians(tilt)
+        return np.array([9.81 * np.sin(a), 0.0, -9.81 * np.cos(a)])
+
+    out = {}
+    for tilt in tilts:
+        for yaw in yaws:
+            m = envs_mjx.make("antmaze").mj_model
+            d = mujoco.MjData(m)
+            d.qpos[:] = start(yaw)
+            mujoco.mj_step(m, d, nstep=settle)
+            x0 = d.qpos[0]
+            m.opt.gravity[:] = gravity(tilt)
+            mujoco.mj_step(m, d, nstep=slide)
+            out[("C", tilt, yaw)] = (d.qpos[0] - x0, d.qpos[2])
+    for f in frames:
+        env = envs_mjx.make("antmaze", capsule_frames=f)
+
+        def run(upright, tilted, qpos, env=env):
+            d = mjx.make_data(env.mjx_model).replace(qpos=qpos)
+            with physics_context(env.config):
+                d = jax.lax.fori_loop(0, settle, lambda _, d: mjx.step(upright, d), d)
+                x0 = d.qpos[0]
+                d = jax.lax.fori_loop(0, slide, lambda _, d: mjx.step(tilted, d), d)
+            return d.qpos[0] - x0, d.qpos[2]
+
+        run = jax.jit(run)
+        upright = mjx.put_model(env.mj_model)
+        for tilt in tilts:
+            m = envs_mjx.make("antmaze", capsule_frames=f).mj_model
+            m.opt.gravity[:] = gravity(tilt)
+            tilted = mjx.put_model(m)
+            for yaw in yaws:
+                x, z = run(upright, tilted, jnp.asarray(start(yaw), jnp.float32))
+                out[(f, tilt, yaw)] = (float(x), float(z))
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="antmaze,antpush,antfall")
@@ -73,12 +135,28 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--torque", type=float, default=30.0, help="random torques in [-t, t]")
     p.add_argument("--upside-down", action="store_true", help="start on the torso")
     p.add_argument("--seed", type=int, default=6)
+    p.add_argument("--incline", action="store_true", help="the incline slide instead")
+    p.add_argument("--tilts", default="30,34,38,42,46", help="incline angles, degrees")
     a = p.parse_args(argv)
     envs, frames = a.envs.split(","), a.frames.split(",")
     report = [int(r) for r in a.report.split(",")]
     bad = [e for e in envs if e not in envs_mjx.REGISTRY or e == "pointmaze"]
     if bad or any(f not in SETTINGS for f in frames) or not all(1 <= r <= a.steps for r in report):
         p.error(f"envs among the ants (got {bad}), frames among {SETTINGS}, report within 1..steps")
+    if a.incline:
+        tilts, yaws = [float(t) for t in a.tilts.split(",")], [0.0, 45.0]
+        slid = incline(tilts, yaws, frames)
+        engines = ["C"] + frames
+        print("AntMaze ant at zero torque, 2 s upright, then 2 s with gravity tilted towards +x: "
+              "x slid (m), final torso z")
+        print("| tilt | yaw | " + " | ".join("C MuJoCo" if e == "C" else f"MJX, frames {e!r}"
+                                          for e in engines) + " |")
+        print("|---|---|" + "---|" * len(engines))
+        for t in tilts:
+            for y in yaws:
+                print(f"| {t:g} | {y:g} | " + " | ".join(
+                    f"{slid[(e, t, y)][0]:.3f} (z {slid[(e, t, y)][1]:.2f})" for e in engines) + " |")
+        return
     start = "upside down at z 0.4" if a.upside_down else "upright"
     print(f"ant |qpos| max difference, MJX vs C MuJoCo, {a.batch} starts ({start}), "
           f"torques U(-{a.torque:g}, {a.torque:g}) clipped to the env's limit, seed {a.seed}")
