@@ -1,4 +1,5 @@
-"""Plane-capsule contact frames (envs_mjx/contact_frames.py): C MuJoCo's, in MJX."""
+"""MJX's contacts against C MuJoCo's: the plane-capsule frames of envs_mjx/contact_frames.py,
+and every other geom pair the Ant envs collide."""
 
 from __future__ import annotations
 
@@ -107,3 +108,81 @@ def test_unknown_capsule_frames_is_a_clear_error():
         envs_mjx.make("antmaze", capsule_frames="pyramid")
     with pytest.raises(ValueError, match="capsule_frames"), contact_frames.capsule_frames("C"):
         pass
+
+
+# Every pair type the envs collide (static geom, moving geom): the floor against the
+# torso, the feet and AntFall's block; walls and platforms (boxes) against the torso
+# and the feet; blocks against walls and platforms (box-box, axis-aligned: blocks only
+# slide).
+PAIRS = (("plane", "sphere"), ("plane", "capsule"), ("plane", "box"),
+         ("box", "sphere"), ("box", "capsule"), ("box", "box"))
+SIZES = {"sphere": (0.25,), "capsule": (RADIUS, HALF), "box": (0.3, 0.2, 0.15)}
+DEPTH = 0.005
+
+
+def lowest(kind: str, quat: np.ndarray) -> float:
+    """How far below its centre a geom of `kind` in orientation `quat` reaches."""
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, quat)
+    column_z = mat.reshape(3, 3)[2]  # world z of each body axis
+    size = SIZES[kind]
+    if kind == "sphere":
+        return size[0]
+    if kind == "capsule":
+        return size[0] + size[1] * abs(column_z[2])
+    return float(np.abs(column_z) @ size)
+
+
+def pair_model(static: str, moving: str, quat: np.ndarray, x: float, y: float) -> mujoco.MjModel:
+    """The moving geom DEPTH into the static one's top face (z = 0), at (x, y)."""
+    ground = ('<geom type="plane" size="5 5 1"/>' if static == "plane"
+              else '<geom type="box" size="1 1 0.5" pos="0 0 -0.5"/>')
+    z = lowest(moving, quat) - DEPTH
+    joint = "<freejoint/>" if moving != "box" else "".join(
+        f'<joint type="slide" axis="{a}"/>' for a in ("1 0 0", "0 1 0", "0 0 1"))
+    size = " ".join(map(str, SIZES[moving]))
+    return mujoco.MjModel.from_xml_string(
+        f'<mujoco><worldbody>{ground}<body pos="{x} {y} {z}" quat="{" ".join(map(str, quat))}">'
+        f'{joint}<geom type="{moving}" size="{size}"/></body></worldbody></mujoco>')
+
+
+def tangent_angle(frame: np.ndarray) -> float:
+    """The first tangent's angle in the contact plane, modulo 90 degrees: a pyramid of
+    four edges is the same turned by 90 degrees or mirrored."""
+    n, t = frame[0], frame[1]
+    a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = a - n * (n @ a)
+    e1 /= np.linalg.norm(e1)
+    return float(np.degrees(np.arctan2(t @ np.cross(n, e1), t @ e1)) % 90)
+
+
+@pytest.mark.parametrize("static,moving", PAIRS)
+def test_mjx_contacts_match_c_mujoco_on_every_pair_the_envs_use(static: str, moving: str):
+    """Random orientations (a box on a box: axis-aligned, straddling the edge), the
+    moving geom 5 mm deep: MJX (under the envs' 'c' frames) finds C's contacts, at C's
+    depths and normals, with pyramids turned as C's. Box on box: MJX puts the points on
+    the lower face, C half a depth above (the blocks cannot rotate, so no moment)."""
+    rng = np.random.default_rng(0)
+    forward = jax.jit(lambda mx, dx: mjx.forward(mx, dx))
+    for _ in range(6):
+        if static == moving == "box":
+            quat, x, y = np.array([1.0, 0, 0, 0]), rng.uniform(0.75, 1.25), rng.uniform(-0.5, 0.5)
+        else:
+            quat, x, y = rng.normal(size=4), 0.1, 0.2
+            quat /= np.linalg.norm(quat)
+        m = pair_model(static, moving, quat, x, y)
+        with contact_frames.capsule_frames("c"):
+            d = forward(mjx.put_model(m), mjx.make_data(m))
+        c = d._impl.contact
+        touching = np.asarray(c.dist) < 0
+        x_frames, x_dist, x_pos = (np.asarray(c.frame)[touching], np.asarray(c.dist)[touching],
+                                   np.asarray(c.pos)[touching])
+        c_frames, c_dist, c_pos = c_contacts(m)
+        assert len(x_dist) == len(c_dist) >= 1, (len(x_dist), len(c_dist))
+        order_x, order_c = (np.lexsort(np.round(p[:, :2], 4).T) for p in (x_pos, c_pos))
+        np.testing.assert_allclose(x_dist[order_x], c_dist[order_c], atol=1e-5)
+        np.testing.assert_allclose(x_frames[order_x, 0], c_frames[order_c, 0], atol=1e-5)
+        np.testing.assert_allclose([tangent_angle(f) for f in x_frames[order_x]],
+                                   [tangent_angle(f) for f in c_frames[order_c]], atol=1e-3)
+        along = 2 if static == moving == "box" else 3
+        np.testing.assert_allclose(x_pos[order_x, :along], c_pos[order_c, :along], atol=1e-5)
