@@ -22,6 +22,7 @@ like its matmul precision: the compiled program holds whichever collider was cur
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Iterator
 
 import jax
@@ -73,6 +74,9 @@ def _mjx_own():
 
 
 _MJX_OWN = _mjx_own()
+# Held while a trace runs under a swap: a trace in another thread waits rather than find
+# the table switched under it (s3jax traces in one thread and compiles in others).
+_SWAP = threading.RLock()
 
 
 @contextlib.contextmanager
@@ -82,9 +86,10 @@ def capsule_frames(setting: str) -> Iterator[None]:
     if setting not in SETTINGS:
         raise ValueError(f"capsule_frames must be one of {SETTINGS}, got {setting!r}")
     table = collision_driver._COLLISION_FUNC
-    previous = table[_KEY]
-    table[_KEY] = plane_capsule if setting == "c" else _MJX_OWN
-    try:
-        yield
-    finally:
-        table[_KEY] = previous
+    with _SWAP:
+        previous = table[_KEY]
+        table[_KEY] = plane_capsule if setting == "c" else _MJX_OWN
+        try:
+            yield
+        finally:
+            table[_KEY] = previous

@@ -103,6 +103,32 @@ def test_mjx_setting_is_mjx_own_collider_and_the_table_is_restored():
     assert table[key] is own
 
 
+def test_a_trace_in_another_thread_keeps_its_own_setting():
+    """Two threads under different settings, each checking the table through a pause:
+    the swap is held for the length of a context, so neither sees the other's."""
+    import threading
+    import time
+
+    key = (mjx.GeomType.PLANE, mjx.GeomType.CAPSULE)
+    table = collision_driver._COLLISION_FUNC
+    wanted = {"c": contact_frames.plane_capsule, "mjx": table[key]}
+    seen: dict[str, list[bool]] = {"c": [], "mjx": []}
+
+    def trace(setting: str) -> None:
+        with contact_frames.capsule_frames(setting):
+            for _ in range(5):
+                seen[setting].append(table[key] is wanted[setting])
+                time.sleep(0.01)
+
+    threads = [threading.Thread(target=trace, args=(s,)) for s in ("c", "mjx", "c")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(seen["c"]) == 10 and len(seen["mjx"]) == 5 and all(seen["c"] + seen["mjx"])
+    assert table[key] is wanted["mjx"]
+
+
 def test_unknown_capsule_frames_is_a_clear_error():
     with pytest.raises(ValueError, match="capsule_frames"):
         envs_mjx.make("antmaze", capsule_frames="pyramid")
