@@ -3,14 +3,18 @@
 Under the pyramidal friction cone the contact frame decides which way a foot grips: the
 pyramid's edges lie along the frame's two tangents, so a contact holds mu * N of
 friction along either tangent and mu * N / sqrt(2) at 45 degrees to them. C MuJoCo
-(4.0.1, as the HIRO code's 1.50 did) aligns the first tangent of a plane-capsule
-contact with the capsule's axis projected on the plane, however steep the capsule.
+4.0.1 (the reference the tests compare with; HIRO's 1.50 was closed source) aligns the
+first tangent of a plane-capsule contact with the capsule's axis projected on the plane,
+however steep the capsule.
 MJX 3.17's `plane_capsule` does so only while the projection is at least half the axis
 (the capsule within 60 degrees of the plane) and otherwise takes the world y axis. The
-ant's lower legs meet the floor steeper than that, so under MJX's own collider every
-foot's pyramid was turned to the world axes, 45 degrees from C's at the ant's neutral
-pose, and MJX and C parted at the first touchdown (qvel by 0.5 in one physics step,
-README: "MJX vs C MuJoCo"). `capsule_frames("c")` swaps in a collider that keeps the
+ant's lower legs are often steeper than that on the floor (in C: 73 % of the feet's
+contacts at the first touchdown after a reset, 34-38 % under random torques, 6 %
+standing), and each such contact's pyramid was turned to the world axes, for a leg along
+a diagonal 45 degrees from C's: MJX and C parted at the first touchdown (qvel by 0.5 in
+one physics step,
+README: "Contact frames"; upstream, google-deepmind/mujoco#2774 discusses the same
+fallback's numerical safety). `capsule_frames("c")` swaps in a collider that keeps the
 projected axis down to a degenerate (vertical) capsule, where both fall back to a
 fixed tangent; the contact points and distances are MJX's own.
 
@@ -37,11 +41,11 @@ _DEGENERATE = 1e-6
 
 
 def _tangent(normal: jax.Array, axis: jax.Array) -> jax.Array:
-    """The capsule axis projected on the plane and normalised (C's tangent), or MJX's
-    fixed fallback (world y, or z for a plane facing y) for a capsule on end."""
+    """The capsule axis projected on the plane and normalised (C's tangent), or for a
+    capsule on end MJX's default tangent of the normal (`math.orthogonals`: world y for
+    a floor), orthogonal to it whatever the plane's tilt."""
     tangent, length = math.normalize_with_norm(axis - normal * jnp.dot(normal, axis))
-    fallback = jnp.where((-0.5 < normal[1]) & (normal[1] < 0.5),
-                         jnp.array([0.0, 1.0, 0.0]), jnp.array([0.0, 0.0, 1.0]))
+    fallback, _ = math.orthogonals(normal)
     return jnp.where(length < _DEGENERATE, fallback, tangent)
 
 

@@ -72,9 +72,9 @@ class PhysicsConfig:
     capsule_frames: the friction frames MJX gives plane-capsule contacts (not part of the
       MJCF; MJX only, README: "Contact frames"). 'c': the capsule's axis projected on the
       plane, as C MuJoCo sets them (envs_mjx/contact_frames.py); 'mjx': MJX 3.17's own,
-      the world y axis for a capsule steeper than 60 degrees, which every ant foot on the
-      floor is, turning its friction pyramid 45 degrees from C's (every run before
-      2026-12-23).
+      the world y axis for a capsule steeper than 60 degrees, as a third of the ant's
+      feet on the floor are under random torques, turning their friction pyramids (every
+      run before 2026-12-23).
     matmul_precision: the float32 matmul precision MJX's step is traced under (not part
       of the MJCF): 'highest' asks for full float32, the numerics the CPU tests check
       (the networks' matmuls keep JAX's default); 'default' is JAX's, which on H100/H200

@@ -15,8 +15,14 @@ torso slid down it and its final height, in C and in MJX under each setting, wit
 ant at yaw 0 (its legs along the diagonals, as it starts) and yaw 45 (legs along x and
 y, where C's frames and MJX's own coincide).
 
+With ``--steep``: how often MJX's own frames differ from C's at all, in C MuJoCo: the
+share of the feet's floor contacts whose capsule is steeper than 60 degrees (its axis's
+horizontal part under half), over `--batch` AntMaze rollouts of `--steps` control steps
+at zero, uniform and bang-bang torques, and at the first touchdown after a reset.
+
 Usage: python experiments/mjx_vs_c.py --envs antmaze,antpush,antfall --steps 8
        python experiments/mjx_vs_c.py --incline
+       python experiments/mjx_vs_c.py --steep --batch 8 --steps 200
 """
 
 from __future__ import annotations
@@ -125,6 +131,40 @@ def incline(tilts: list[float], yaws: list[float], frames: list[str], settle: in
     return out
 
 
+def steep_share(batch: int, steps: int, torques: str, seed: int) -> tuple[float, int, float]:
+    """(share of feet's floor contacts steeper than 60 degrees, contacts counted, median
+    horizontal part of their axes) over `batch` AntMaze rollouts from the model's start
+    in C MuJoCo; torques 'zero', 'uniform' (in +-30) or 'bangbang' (+-30), or
+    'touchdown': the physics step of each rollout's first foot contact only."""
+    env = envs_mjx.make("antmaze")
+    m, d = env.mj_model, mujoco.MjData(env.mj_model)
+    floor = m.geom("floor").id
+    rng = np.random.default_rng(seed)
+    horizontal = []
+    for _ in range(batch):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:ANT_NQ] += rng.uniform(-0.1, 0.1, ANT_NQ)
+        touched = False
+        for _ in range(steps):
+            limit = env.action_limit
+            d.ctrl[:] = {"zero": np.zeros(m.nu), "touchdown": np.zeros(m.nu),
+                         "uniform": rng.uniform(-limit, limit, m.nu),
+                         "bangbang": limit * rng.choice([-1.0, 1.0], m.nu)}[torques]
+            for _ in range(round(0.1 / m.opt.timestep)):
+                mujoco.mj_step(m, d)
+                feet = [c.geom2 if c.geom1 == floor else c.geom1 for c in (d.contact[i] for i in range(d.ncon))
+                        if c.dist < c.includemargin and floor in (c.geom1, c.geom2)]
+                feet = [g for g in feet if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
+                horizontal += [float(np.hypot(*d.geom_xmat[g].reshape(3, 3)[:2, 2])) for g in feet]
+                touched |= bool(feet)
+                if torques == "touchdown" and touched:
+                    break
+            if torques == "touchdown" and touched:
+                break
+    h = np.asarray(horizontal)
+    return float((h < 0.5).mean()), len(h), float(np.median(h))
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="antmaze,antpush,antfall")
@@ -136,6 +176,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--upside-down", action="store_true", help="start on the torso")
     p.add_argument("--seed", type=int, default=6)
     p.add_argument("--incline", action="store_true", help="the incline slide instead")
+    p.add_argument("--steep", action="store_true", help="the share of steep feet instead")
     p.add_argument("--tilts", default="30,34,38,42,46", help="incline angles, degrees")
     a = p.parse_args(argv)
     envs, frames = a.envs.split(","), a.frames.split(",")
@@ -143,6 +184,15 @@ def main(argv: list[str] | None = None) -> None:
     bad = [e for e in envs if e not in envs_mjx.REGISTRY or e == "pointmaze"]
     if bad or any(f not in SETTINGS for f in frames) or not all(1 <= r <= a.steps for r in report):
         p.error(f"envs among the ants (got {bad}), frames among {SETTINGS}, report within 1..steps")
+    if a.steep:
+        print(f"AntMaze in C MuJoCo, {a.batch} noisy starts x {a.steps} control steps: the feet's floor "
+              "contacts steeper than 60 degrees (where MJX's own frames differ from C's)")
+        print("| torques | contacts | steeper than 60 degrees | median horizontal part of the axis |")
+        print("|---|---|---|---|")
+        for torques in ("touchdown", "zero", "uniform", "bangbang"):
+            share, n, median = steep_share(a.batch, a.steps, torques, a.seed)
+            print(f"| {torques} | {n} | {share:.3f} | {median:.3f} |", flush=True)
+        return
     if a.incline:
         tilts, yaws = [float(t) for t in a.tilts.split(",")], [0.0, 45.0]
         slid = incline(tilts, yaws, frames)

@@ -207,7 +207,7 @@ def test_mjx_matches_c_mujoco_with_contacts(compiled: Compiled):
     random torques: MJX and C agree to float32 (measured < 3e-5). Two MJX defects made
     them part by 0.2-0.4 within these 8 steps (README, "MJX vs C MuJoCo"): its box
     colliders ignore a margin (models before 2026-12-22), and its plane-capsule frames
-    turn each foot's friction pyramid (envs_mjx/contact_frames.py)."""
+    turn a steep foot's friction pyramid (envs_mjx/contact_frames.py)."""
     mjx_q, c_q, touched = mjx_and_c(compiled, lift=0.0, steps=8)
     assert touched.all()
     np.testing.assert_allclose(mjx_q[:, :15], c_q[:, :15], atol=MJX_C_TOL_CONTACT)
