@@ -20,8 +20,14 @@ share of the feet's floor contacts whose capsule is steeper than 60 degrees (its
 horizontal part under half), over `--batch` AntMaze rollouts of `--steps` control steps
 at zero, uniform and bang-bang torques, and at the first touchdown after a reset.
 
+With ``--drag``: the scripted solution of each env (`envs_mjx.scripted`, a 12 N PD pull
+on the torso from the model's start, zero torques), in C and in MJX under each setting:
+where each leg of the route ended and the control steps the torso took to come within 1
+of its target, a sliding ant's friction summed over a route.
+
 Usage: python experiments/mjx_vs_c.py --envs antmaze,antpush,antfall --steps 8
        python experiments/mjx_vs_c.py --incline
+       python experiments/mjx_vs_c.py --drag --envs antmaze
        python experiments/mjx_vs_c.py --steep --batch 8 --steps 200
 """
 
@@ -165,6 +171,37 @@ def steep_share(batch: int, steps: int, torques: str, seed: int) -> tuple[float,
     return float((h < 0.5).mean()), len(h), float(np.median(h))
 
 
+def drag(name: str, frames: list[str]) -> dict[str, np.ndarray]:
+    """engine -> (T, 2) torso xy after every control step of env `name`'s scripted drag,
+    from the model's start: 'C' (`scripted.drag_c`) and each MJX setting."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from envs_mjx.ant_maze import physics_context
+    from envs_mjx.scripted import SOLUTION_PATHS, drag_c, drag_force, waypoint_targets
+
+    path = SOLUTION_PATHS[name]
+    m = envs_mjx.make(name).mj_model
+    out = {"C": drag_c(m, mujoco.MjData(m), path)[:, :2]}
+    for f in frames:
+        env = envs_mjx.make(name, capsule_frames=f)
+        mx, torso = env.mjx_model, env.mj_model.body("torso").id
+
+        def run(targets, env=env, mx=mx, torso=torso):
+            def control_step(d, target):
+                force = drag_force(d.qpos[:2], d.qvel[:2], target)
+                d = d.replace(xfrc_applied=d.xfrc_applied.at[torso, :2].set(force))
+                with physics_context(env.config):
+                    d = jax.lax.fori_loop(0, env.n_frames, lambda _, d: mjx.step(mx, d), d)
+                return d, d.qpos[:2]
+
+            return jax.lax.scan(control_step, mjx.make_data(mx), targets)[1]
+
+        out[f] = np.asarray(jax.jit(run)(jnp.asarray(waypoint_targets(path), jnp.float32)))
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default="antmaze,antpush,antfall")
@@ -177,6 +214,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=6)
     p.add_argument("--incline", action="store_true", help="the incline slide instead")
     p.add_argument("--steep", action="store_true", help="the share of steep feet instead")
+    p.add_argument("--drag", action="store_true", help="the scripted drags instead")
     p.add_argument("--tilts", default="30,34,38,42,46", help="incline angles, degrees")
     a = p.parse_args(argv)
     envs, frames = a.envs.split(","), a.frames.split(",")
@@ -184,6 +222,25 @@ def main(argv: list[str] | None = None) -> None:
     bad = [e for e in envs if e not in envs_mjx.REGISTRY or e == "pointmaze"]
     if bad or any(f not in SETTINGS for f in frames) or not all(1 <= r <= a.steps for r in report):
         p.error(f"envs among the ants (got {bad}), frames among {SETTINGS}, report within 1..steps")
+    if a.drag:
+        from envs_mjx.scripted import SOLUTION_PATHS
+
+        print("scripted drag from the model's start: control steps to within 1 of each leg's "
+              "target (-: never), and where each leg ended")
+        print("| env | engine | steps to each target | end of each leg |")
+        print("|---|---|---|---|")
+        for name in envs:
+            path = SOLUTION_PATHS[name]
+            ends = np.cumsum([n for _, n in path])
+            for engine, xy in drag(name, frames).items():
+                reach, where = [], []
+                for (target, n), end in zip(path, ends, strict=True):
+                    near = np.flatnonzero(np.linalg.norm(xy[end - n:end] - np.asarray(target), axis=1) < 1.0)
+                    reach.append(str(near[0] + 1) if len(near) else "-")
+                    where.append(f"({xy[end - 1, 0]:.1f}, {xy[end - 1, 1]:.1f})")
+                label = "C MuJoCo" if engine == "C" else f"MJX, {engine!r}"
+                print(f"| {name} | {label} | {' / '.join(reach)} | {' '.join(where)} |", flush=True)
+        return
     if a.steep:
         print(f"AntMaze in C MuJoCo, {a.batch} noisy starts x {a.steps} control steps: the feet's floor "
               "contacts steeper than 60 degrees (where MJX's own frames differ from C's)")
