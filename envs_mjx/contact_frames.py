@@ -5,16 +5,15 @@ pyramid's edges lie along the frame's two tangents, so a contact holds mu * N of
 friction along either tangent and mu * N / sqrt(2) at 45 degrees to them. C MuJoCo
 4.0.1 (the reference the tests compare with; HIRO's 1.50 was closed source) aligns the
 first tangent of a plane-capsule contact with the capsule's axis projected on the plane,
-however steep the capsule.
-MJX 3.17's `plane_capsule` does so only while the projection is at least half the axis
-(the capsule within 60 degrees of the plane) and otherwise takes the world y axis. The
-ant's lower legs are often steeper than that on the floor (in C: 73 % of the feet's
-contacts at the first touchdown after a reset, 34-38 % under random torques, 6 %
-standing), and each such contact's pyramid was turned to the world axes, for a leg along
-a diagonal 45 degrees from C's: MJX and C parted at the first touchdown (qvel by 0.5 in
-one physics step,
-README: "Contact frames"; upstream, google-deepmind/mujoco#2774 discusses the same
-fallback's numerical safety). `capsule_frames("c")` swaps in a collider that keeps the
+however steep the capsule. MJX 3.17's `plane_capsule` does so only while the projection
+is at least half the axis (the capsule within 60 degrees of the plane) and otherwise
+takes the world y axis. The ant's lower legs are often steeper than that on the floor
+(in C: 73 % of the feet's contacts at the first touchdown after a reset, 34-38 % under
+random torques, 6 % standing; experiments/mjx_vs_c.py --steep), and each such contact's
+pyramid was turned to the world axes, for a leg along a diagonal 45 degrees from C's:
+MJX and C parted at the first touchdown (qvel by 0.5 in one physics step; README:
+"Contact frames"; upstream, google-deepmind/mujoco#2774 discusses the same fallback's
+numerical safety). `capsule_frames("c")` swaps in a collider that keeps the
 projected axis down to a degenerate (vertical) capsule, where both fall back to a
 fixed tangent; the contact points and distances are MJX's own.
 

@@ -44,9 +44,10 @@ if __package__ in (None, ""):  # run as a file: import envs_mjx from this checko
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import envs_mjx
+from envs_mjx.ant_maze import ANT_NQ
 from envs_mjx.contact_frames import SETTINGS
+from envs_mjx.mjcf import substeps_of
 
-ANT_NQ = 15
 UPSIDE_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # quaternion: pi about x
 
 
@@ -71,7 +72,7 @@ def parted(name: str, frames: str, batch: int, steps: int, upside_down: bool, se
         state = step(state, jnp.asarray(a))
         mjx_q.append(np.asarray(state.pipeline_state.qpos[:, :ANT_NQ]))
     m, d = env.mj_model, mujoco.MjData(env.mj_model)
-    substeps = round(0.1 / m.opt.timestep)
+    substeps = substeps_of(m)
     c_q = np.empty((steps, batch, ANT_NQ))
     for b in range(batch):
         mujoco.mj_resetData(m, d)
@@ -94,8 +95,10 @@ def incline(tilts: list[float], yaws: list[float], frames: list[str], settle: in
 
     from envs_mjx.ant_maze import physics_context
 
+    qpos0 = envs_mjx.make("antmaze").mj_model.qpos0
+
     def start(yaw: float) -> np.ndarray:
-        qpos = envs_mjx.make("antmaze").mj_model.qpos0.copy()
+        qpos = qpos0.copy()
         mujoco.mju_axisAngle2Quat(qpos[3:7], np.array([0.0, 0.0, 1.0]), np.radians(yaw))
         return qpos
 
@@ -156,7 +159,7 @@ def steep_share(batch: int, steps: int, torques: str, seed: int) -> tuple[float,
             d.ctrl[:] = {"zero": np.zeros(m.nu), "touchdown": np.zeros(m.nu),
                          "uniform": rng.uniform(-limit, limit, m.nu),
                          "bangbang": limit * rng.choice([-1.0, 1.0], m.nu)}[torques]
-            for _ in range(round(0.1 / m.opt.timestep)):
+            for _ in range(substeps_of(m)):
                 mujoco.mj_step(m, d)
                 feet = [c.geom2 if c.geom1 == floor else c.geom1 for c in (d.contact[i] for i in range(d.ncon))
                         if c.dist < c.includemargin and floor in (c.geom1, c.geom2)]

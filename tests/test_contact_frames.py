@@ -14,7 +14,7 @@ import envs_mjx
 from envs_mjx import contact_frames
 
 # Capsules resting on a plane at these angles from it (degrees) and headings: MJX's own
-# collider keeps the projected axis only below 60 degrees; the ant's feet are steeper.
+# collider keeps the projected axis only below 60 degrees; the ant's feet often are steeper.
 TILTS = (10.0, 45.0, 59.0, 61.0, 75.0, 89.0)
 HEADING = 30.0
 RADIUS, HALF = 0.08, 0.2
