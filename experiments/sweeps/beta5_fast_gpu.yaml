@@ -5,7 +5,9 @@
 # HRAC, three seeds could not say. This runs S3 (PBRS, beta 5) beside HRAC at its preset,
 # 5 seeds each, 10 members in one program, at table1_fast_gpu.yaml's reduced AntMaze
 # setting, to the paper's 5M steps. Not yet run. From the beta-scale run (12 members:
-# 21.9 s an epoch on an H100) about 19 s an epoch, 39 epochs: two back-to-back calls,
+# 21.9 s an epoch on an H100) about 19 s an epoch, and about 17 s on the fixed physics
+# (the 15-member AntMaze row's epoch fell from 27.2 to 24.9 s with it, 2026-12-23),
+# 39 epochs: two back-to-back calls,
 #   SWEEP=experiments/sweeps/beta5_fast_gpu.yaml NAME=beta5 BUFFERS=1 RESUME=auto \
 #     EXTRA="--set config.eval_every=4" bash experiments/gpu_rows.sh antmaze 540
 # issued twice (about 1,100 device seconds with the machine's start). Add hiro to algos
