@@ -4,6 +4,7 @@
     python experiments/table1.py runs/antmaze-fast5m --failures
     python experiments/table1.py runs/antmaze-shaping --turns
     python experiments/table1.py runs/antmaze-beta-scale --postures
+    python experiments/table1.py runs/antmaze-fast-fixed --curve [--last 3]
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
@@ -16,7 +17,9 @@ evaluated last at the same env steps), e.g. a row run one algorithm per device s
 evaluation record fail; ``--turns`` where and under which subgoals its ants first
 turn over, beside the base rates; ``--postures`` the MDN's dispersion Psi for an ant
 upright and on its back, and what a plain penalty at the run's beta charges less for the
-latter.
+latter. ``--curve`` adds each run's any-step success at every evaluation (and the
+share of ants ending on their backs), closing with each algorithm's mean over seeds of
+each seed's mean over the last ``--last`` evaluations.
 """
 
 from __future__ import annotations
@@ -41,6 +44,11 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--postures", action="store_true",
                         help="also S3's dispersion Psi for evaluation ants upright and on "
                              "their backs (Ant tasks)")
+    parser.add_argument("--curve", action="store_true",
+                        help="also any-step success at every evaluation, and the mean "
+                             "over seeds of each seed's last --last evaluations")
+    parser.add_argument("--last", type=int, default=3,
+                        help="evaluations per seed averaged by --curve (default 3)")
     parser.add_argument("--merge", action="store_true",
                         help="one row per task from runs that split its population by "
                              "algorithm (same config, physics and last evaluated step)")
@@ -57,6 +65,8 @@ def main(argv: list[str] | None = None) -> str:
             text += f"\nFirst turns over:\n\n{tables.turns(args.runs)}"
         if args.postures:
             text += f"\nDispersion by posture:\n\n{tables.postures(args.runs)}"
+        if args.curve:
+            text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

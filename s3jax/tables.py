@@ -144,6 +144,62 @@ def table1(run_dirs: Iterable[str | Path], merge: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _algo_columns(algos: Iterable[str]) -> list[str]:
+    """The paper's column order, then any other algorithm by name."""
+    algos = set(algos)
+    return [a for a in COLUMNS if a in algos] + sorted(algos - set(COLUMNS))
+
+
+def curve(run_dirs: Iterable[str | Path], last: int = 3) -> str:
+    """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
+    algorithm's seeds) with the share of evaluation ants ending on their backs where the
+    run records it (``eval/flipped_final``, mean over seeds), then each algorithm's mean
+    ± SEM over seeds of each seed's mean over the run's last ``last`` evaluations, a
+    steadier summary of where a noisy curve ends than its last point."""
+    if last < 1:
+        raise ValueError(f"last must be >= 1, got {last}")
+    names = {"s3": "S3", "hiro": "HIRO", "hrac": "HRAC"}
+    blocks = []
+    for run_dir in run_dirs:
+        rows = [r for r in read_metrics(run_dir)
+                if math.isfinite(r.get("eval/success_any", math.nan))]
+        if not rows:
+            raise ValueError(f"{run_dir} has no evaluation in metrics.csv yet")
+        env = read_config(run_dir)["config"]["env"]
+        algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
+        flips = any(math.isfinite(r.get("eval/flipped_final", math.nan)) for r in rows)
+        head = ["Task", "run", "env steps / member", *(names.get(a, a) for a in algos)]
+        if flips:
+            head.append(f"on their backs ({' / '.join(names.get(a, a) for a in algos)})")
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        epochs = sorted({r["epoch"] for r in rows})
+        for epoch in epochs:
+            at = [r for r in rows if r["epoch"] == epoch]
+            cells = [_cell(*mean_sem([r["eval/success_any"] for r in at
+                                      if algorithm_of(r["label"]) == a])[:2]) for a in algos]
+            if flips:
+                shares = [mean_sem([r.get("eval/flipped_final", math.nan) for r in at
+                                    if algorithm_of(r["label"]) == a])[0] for a in algos]
+                cells.append(" / ".join(_num(x, ".2f") or "-" for x in shares))
+            lines.append("| " + " | ".join([TASKS.get(env, env), Path(run_dir).name,
+                                            _steps(int(at[0]["env_steps"])), *cells]) + " |")
+        tail = epochs[-last:]
+        per_seed: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+        for r in rows:
+            if r["epoch"] in tail:
+                per_seed[algorithm_of(r["label"])][r["label"]].append(r["eval/success_any"])
+        means = [_cell(*mean_sem([float(np.mean(v)) for v in per_seed[a].values()])[:2])
+                 for a in algos]
+        steps = {r["epoch"]: int(r["env_steps"]) for r in rows}
+        span = f"{_steps(steps[tail[0]])}-{_steps(steps[tail[-1]])}"
+        lines.append("| " + " | ".join([
+            TASKS.get(env, env), Path(run_dir).name,
+            f"mean of the last {len(tail)} evaluations per seed ({span})", *means,
+            *([""] if flips else [])]) + " |")
+        blocks.append("\n".join(lines) + "\n")
+    return "\n".join(blocks)
+
+
 def epoch_timing(run_dir: str | Path) -> dict[str, float]:
     """Median epoch and evaluation seconds, and env steps/s of all members, from the
     ``time/*`` columns of ``metrics.csv`` (every call of a resumed run). The first epoch is

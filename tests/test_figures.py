@@ -442,6 +442,47 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
         "1,500 (2; buffers refilled in call 2)")
 
 
+def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_dir, tmp_path):
+    from s3jax import tables
+
+    success = {"s3-s0": (0.9, 0.2, 0.4), "s3-s1": (0.9, 0.4, 1.0),
+               "hrac-s0": (0.9, 0.5, 0.5), "hrac-s1": (0.9, 0.3, 0.9)}
+    chosen = {(epoch, label): (v[epoch], v[epoch]) for label, v in success.items()
+              for epoch in range(EPOCHS)}
+    run = _rewrite_success(run_dir, tmp_path / "antmaze-curve", chosen, env="antmaze")
+    lines = tables.curve([run], last=2).splitlines()
+    assert _cells(lines[0]) == ["Task", "run", "env steps / member", "S3", "HRAC"]  # no flips logged
+    steps = {int(r["epoch"]): int(float(r["env_steps"])) for r in _csv_rows(run)}
+    assert [_cells(ln)[2] for ln in lines[2:5]] == [tables._steps(steps[e]) for e in range(EPOCHS)]
+    # by hand: SEM = |a - b| / 2 for two seeds
+    assert _cells(lines[4])[3:] == ["0.700 ± 0.300", "0.700 ± 0.200"]
+    summary = _cells(lines[5])
+    assert summary[2] == (f"mean of the last 2 evaluations per seed "
+                          f"({tables._steps(steps[1])}-{tables._steps(steps[2])})")
+    assert summary[3:] == ["0.500 ± 0.200", "0.550 ± 0.050"]  # seeds 0.3, 0.7 and 0.5, 0.6
+    # the last one alone is Table 1's cell; more than the run has takes all it has
+    assert _cells(tables.curve([run], last=1).splitlines()[5])[3:] == \
+        _cells(tables.table1([run]).splitlines()[2])[3:5]
+    assert "the last 3 evaluations" in tables.curve([run], last=10)
+    # an epoch without evaluation is no evaluation: the last 2 are then epochs 0 and 2
+    gap = _rewrite_success(run, tmp_path / "gap", {(1, label): ("", "") for label in LABELS})
+    lines = tables.curve([gap], last=2).splitlines()
+    assert len(lines) == 5 and _cells(lines[4])[3:] == ["0.800 ± 0.150", "0.800 ± 0.100"]
+    rows = _csv_rows(run)
+    flipped = {"s3-s0": 0.5, "s3-s1": 1.0, "hrac-s0": 0.0, "hrac-s1": 0.2}
+    for r in rows:
+        r["eval/flipped_final"] = str(flipped[r["label"]]) if r["epoch"] == "2" else ""
+    with open(run / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = tables.curve([run], last=2).splitlines()
+    assert _cells(lines[0])[-1] == "on their backs (S3 / HRAC)"
+    assert _cells(lines[4])[-1] == "0.75 / 0.10" and _cells(lines[3])[-1] == "- / -"
+    with pytest.raises(ValueError, match="last must be >= 1"):
+        tables.curve([run], last=0)
+
+
 def _one_algorithm(src: Path, dst: Path, algo: str, drop_epoch: int | None = None) -> Path:
     """A copy of the run holding only ``algo``'s members, renumbered, as a program of
     that algorithm alone writes it; ``drop_epoch`` leaves that epoch's rows out."""
@@ -511,6 +552,11 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     assert "Failed evaluation episodes:" not in text
     with_failures = cli.main([str(run_dir), "--failures"])
     assert with_failures.startswith(text) and "Failed evaluation episodes:" in with_failures
+    with_curve = cli.main([str(run_dir), "--curve", "--last", "2"])
+    assert with_curve.startswith(text) and "mean of the last 2 evaluations" in with_curve
+    with pytest.raises(SystemExit):
+        cli.main([str(run_dir), "--curve", "--last", "0"])
+    assert "last must be >= 1" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main([str(run_dir), str(run_dir), "--merge"])  # S3 and HRAC in both
     assert "in both" in capsys.readouterr().err
