@@ -52,6 +52,7 @@ PAPER_TABLE1 = {
 TASKS = {"antmaze": "AntMaze", "antpush": "AntPush", "antfall": "AntFall",
          "pointmaze": "PointMaze"}
 COLUMNS = ("s3", "hiro", "hrac")  # the paper's column order
+NAMES = {"s3": "S3", "hiro": "HIRO", "hrac": "HRAC"}
 PROTOCOLS = {"any-step": "eval/success_any", "final-step": "eval/success_final"}
 
 
@@ -119,6 +120,12 @@ def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dic
     return list(merged.values())
 
 
+def _algo_columns(algos: Iterable[str]) -> list[str]:
+    """The paper's column order, then any other algorithm by name."""
+    algos = set(algos)
+    return [a for a in COLUMNS if a in algos] + sorted(algos - set(COLUMNS))
+
+
 def table1(run_dirs: Iterable[str | Path], merge: bool = False) -> str:
     """Markdown rows of Table 1, two per run (with ``merge``, per task: see
     :func:`merge_evaluations`), with the paper's numbers for its task."""
@@ -126,11 +133,9 @@ def table1(run_dirs: Iterable[str | Path], merge: bool = False) -> str:
     evaluations = [last_evaluation(d) for d in run_dirs]
     if merge:
         evaluations = merge_evaluations(run_dirs, evaluations)
-    algos = [a for a in COLUMNS if any(a in e["values"]["eval/success_any"] for e in evaluations)]
-    algos += sorted({a for e in evaluations for a in e["values"]["eval/success_any"]} - set(algos))
-    names = {"s3": "S3", "hiro": "HIRO", "hrac": "HRAC"}
-    head = ["Task", "env steps / member", "protocol", *(names.get(a, a) for a in algos),
-            *(f"paper {names[a]}" for a in COLUMNS)]
+    algos = _algo_columns(a for e in evaluations for a in e["values"]["eval/success_any"])
+    head = ["Task", "env steps / member", "protocol", *(NAMES.get(a, a) for a in algos),
+            *(f"paper {NAMES[a]}" for a in COLUMNS)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for e in evaluations:
         paper = PAPER_TABLE1.get(e["env"], {})
@@ -144,12 +149,6 @@ def table1(run_dirs: Iterable[str | Path], merge: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _algo_columns(algos: Iterable[str]) -> list[str]:
-    """The paper's column order, then any other algorithm by name."""
-    algos = set(algos)
-    return [a for a in COLUMNS if a in algos] + sorted(algos - set(COLUMNS))
-
-
 def curve(run_dirs: Iterable[str | Path], last: int = 3) -> str:
     """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
     algorithm's seeds) with the share of evaluation ants ending on their backs where the
@@ -158,7 +157,6 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3) -> str:
     steadier summary of where a noisy curve ends than its last point."""
     if last < 1:
         raise ValueError(f"last must be >= 1, got {last}")
-    names = {"s3": "S3", "hiro": "HIRO", "hrac": "HRAC"}
     blocks = []
     for run_dir in run_dirs:
         rows = [r for r in read_metrics(run_dir)
@@ -168,9 +166,9 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3) -> str:
         env = read_config(run_dir)["config"]["env"]
         algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
         flips = any(math.isfinite(r.get("eval/flipped_final", math.nan)) for r in rows)
-        head = ["Task", "run", "env steps / member", *(names.get(a, a) for a in algos)]
+        head = ["Task", "run", "env steps / member", *(NAMES.get(a, a) for a in algos)]
         if flips:
-            head.append(f"on their backs ({' / '.join(names.get(a, a) for a in algos)})")
+            head.append(f"on their backs ({' / '.join(NAMES.get(a, a) for a in algos)})")
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         epochs = sorted({r["epoch"] for r in rows})
         for epoch in epochs:
