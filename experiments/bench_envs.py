@@ -137,7 +137,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--override", action="append", default=[], help="config key=value")
     p.add_argument("--no-yardstick", action="store_true", help="skip Brax's MJX ant")
-    p.add_argument("--out", default="bench_envs.md")
+    p.add_argument("--out", default=None, help="also write the table here")
     a = p.parse_args()
     overrides = dict(parse_override(o) for o in a.override)
     names = a.envs.split(",") + ([] if a.no_yardstick else [YARDSTICK])
@@ -150,8 +150,9 @@ def main() -> None:
     )
     text = table(rows, header)
     print(text)
-    with open(a.out, "w") as f:
-        f.write(text)
+    if a.out is not None:
+        with open(a.out, "w") as f:
+            f.write(text)
 
 
 if __name__ == "__main__":

@@ -200,7 +200,7 @@ def main() -> None:
                    help="a TrainConfig field for every row (YAML value); repeatable")
     p.add_argument("--parts", action="store_true",
                    help="also time each learning step and an evaluation apart")
-    p.add_argument("--out", default="bench_train.md")
+    p.add_argument("--out", default=None, help="also write the table here")
     a = p.parse_args()
     base = TrainConfig(batch_size=a.batch_size, learning_starts=0)
     if a.set:  # validated and converted as a sweep file's config section would be
@@ -249,8 +249,9 @@ def main() -> None:
             )
     text = "\n".join(lines) + "\n"
     print(text)
-    with open(a.out, "w") as f:
-        f.write(text)
+    if a.out is not None:
+        with open(a.out, "w") as f:
+            f.write(text)
 
 
 if __name__ == "__main__":
