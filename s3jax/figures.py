@@ -118,10 +118,11 @@ def checkpoint_epochs(run_dir: str | Path) -> dict[int, bool]:
 
 
 def default_member(run_dir: str | Path) -> int:
-    """The first S3 member of a run (index), else member 0."""
+    """The first S3 member of a run (index), an S3 variant arm such as ``s3-beta5`` of a
+    sweep included, else member 0."""
     labels = read_config(run_dir)["labels"]
     for i, label in enumerate(labels):
-        if algorithm_of(label) == "s3":
+        if algorithm_of(label).split("-")[0] == "s3":
             return i
     return 0
 

@@ -217,6 +217,13 @@ def _by_gid(ax, gid):
     return [c for c in ax.collections if isinstance(c, PathCollection) and c.get_gid() == gid]
 
 
+def test_default_member_is_the_first_s3_arm_variants_included(tmp_path):
+    for labels, expected in ((["hrac-s0", "s3-s0"], 1), (["hrac-s0", "s3-beta5-s0"], 1),
+                             (["hiro-s0", "hrac-s1"], 0), (["s3x-s0", "hrac-s0"], 0)):
+        (tmp_path / "config.json").write_text(json.dumps({"labels": labels}))
+        assert figures.default_member(tmp_path) == expected, labels
+
+
 def test_landing_states_draws_rollouts_and_mdn_moments(run_dir):
     saved = figures.checkpoint_epochs(run_dir)
     assert sorted(saved) == list(range(EPOCHS))  # keep=3 latest (best is one of them)
