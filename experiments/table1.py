@@ -5,21 +5,24 @@
     python experiments/table1.py runs/antmaze-shaping --turns
     python experiments/table1.py runs/antmaze-beta-scale --postures
     python experiments/table1.py runs/antmaze-fast-fixed --curve [--last 3]
+    python experiments/table1.py runs/antmaze-fast-fixed runs/antmaze-beta5 --curve --common --last 99
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
 provenance row (card, date, compile, epoch and evaluation times, env steps/s) from its
 ``summary.json``: the layout of ``docs/results.md``. ``--merge`` makes one row of a
-task's runs that split one population by algorithm (the same config and physics,
-evaluated last at the same env steps), e.g. a row run one algorithm per device session.
+task's runs that split one population by algorithm or by seed (the same config and
+physics, evaluated last at the same env steps, no member twice), e.g. a row run one
+algorithm per device session, or five more seeds of each arm run later.
 ``--failures`` adds, per run and algorithm, how the failed episodes of its last
 evaluation record fail; ``--turns`` where and under which subgoals its ants first
 turn over, beside the base rates; ``--postures`` the MDN's dispersion Psi for an ant
 upright and on its back, and what a plain penalty at the run's beta charges less for the
 latter. ``--curve`` adds each run's any-step success at every evaluation (and the
 share of ants ending on their backs), closing with each algorithm's mean over seeds of
-each seed's mean over the last ``--last`` evaluations.
+each seed's mean over the last ``--last`` evaluations; ``--common`` keeps only the env
+steps every given run evaluated, to compare runs evaluated at different intervals.
 """
 
 from __future__ import annotations
@@ -49,9 +52,12 @@ def main(argv: list[str] | None = None) -> str:
                              "over seeds of each seed's last --last evaluations")
     parser.add_argument("--last", type=int, default=3,
                         help="evaluations per seed averaged by --curve (default 3)")
+    parser.add_argument("--common", action="store_true",
+                        help="--curve only at env steps every given run evaluated")
     parser.add_argument("--merge", action="store_true",
                         help="one row per task from runs that split its population by "
-                             "algorithm (same config, physics and last evaluated step)")
+                             "algorithm or seed (same config, physics and last evaluated "
+                             "step)")
     args = parser.parse_args(argv)
     for run in args.runs:
         if not (run / "config.json").exists():
@@ -66,7 +72,7 @@ def main(argv: list[str] | None = None) -> str:
         if args.postures:
             text += f"\nDispersion by posture:\n\n{tables.postures(args.runs)}"
         if args.curve:
-            text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last)}"
+            text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

@@ -57,8 +57,9 @@ PROTOCOLS = {"any-step": "eval/success_any", "final-step": "eval/success_final"}
 
 
 def last_evaluation(run_dir: str | Path) -> dict:
-    """The run's last evaluated epoch: ``{"env", "epoch", "env_steps", "values"}``, where
-    ``values[metric][algo]`` lists that epoch's value for each seed of ``algo``."""
+    """The run's last evaluated epoch: ``{"env", "epoch", "env_steps", "values",
+    "labels"}``, where ``values[metric][algo]`` lists that epoch's value for each seed of
+    ``algo``, whose member labels ``labels[algo]`` lists in the same order."""
     env = read_config(run_dir)["config"]["env"]
     rows = [r for r in read_metrics(run_dir) if math.isfinite(r.get("eval/success_any", math.nan))]
     if not rows:
@@ -66,11 +67,13 @@ def last_evaluation(run_dir: str | Path) -> dict:
     epoch = max(r["epoch"] for r in rows)
     last = sorted((r for r in rows if r["epoch"] == epoch), key=lambda r: r["member"])
     values: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    labels: dict[str, list[str]] = defaultdict(list)
     for r in last:
+        labels[algorithm_of(r["label"])].append(r["label"])
         for metric in PROTOCOLS.values():
             values[metric][algorithm_of(r["label"])].append(r.get(metric, math.nan))
     return {"env": env, "epoch": epoch, "env_steps": int(last[0]["env_steps"]),
-            "values": values}
+            "values": values, "labels": labels}
 
 
 def _cell(mean: float, sem: float) -> str:
@@ -93,13 +96,16 @@ MERGE_FREE_FIELDS = ("algo", "seed", "total_env_steps", "eval_every", "update_un
 
 
 def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dict]:
-    """One evaluation per task: the union of the algorithms of that task's runs, which
-    must be one population split by algorithm (ValueError naming what differs)."""
+    """One evaluation per task: the union of the members of that task's runs, which must
+    be one population split by algorithm or by seed (ValueError naming what differs): an
+    algorithm in several runs pools its seeds, a member (label) in two is refused."""
     merged: dict[str, dict] = {}
     first: dict[str, tuple[Path, dict]] = {}
     for run_dir, e in zip(run_dirs, evaluations, strict=True):
         if e["env"] not in merged:
-            merged[e["env"]] = {**e, "values": {m: dict(v) for m, v in e["values"].items()}}
+            merged[e["env"]] = {**e, "labels": {a: list(v) for a, v in e["labels"].items()},
+                                "values": {m: {a: list(v) for a, v in per_algo.items()}
+                                           for m, per_algo in e["values"].items()}}
             first[e["env"]] = (run_dir, read_config(run_dir))
             continue
         base_dir, base = first[e["env"]]
@@ -108,15 +114,19 @@ def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dic
         if e["env_steps"] != merged[e["env"]]["env_steps"]:
             diffs.append(f"last evaluation at {merged[e['env']]['env_steps']:,} vs "
                          f"{e['env_steps']:,} env steps")
-        values = merged[e["env"]]["values"]
-        twice = sorted(set(values["eval/success_any"]) & set(e["values"]["eval/success_any"]))
+        values, labels = merged[e["env"]]["values"], merged[e["env"]]["labels"]
+        twice = sorted({m for ms in labels.values() for m in ms}
+                       & {m for ms in e["labels"].values() for m in ms})
         if twice:
-            diffs.append(f"algorithm(s) {twice} in both")
+            diffs.append(f"member(s) {twice} in both")
         if diffs:
             raise ValueError(f"cannot merge {run_dir} into {base_dir}'s row:\n  "
                              + "\n  ".join(diffs))
+        for algo, members in e["labels"].items():
+            labels.setdefault(algo, []).extend(members)
         for metric, per_algo in e["values"].items():
-            values.setdefault(metric, {}).update(per_algo)
+            for algo, v in per_algo.items():
+                values.setdefault(metric, {}).setdefault(algo, []).extend(v)
     return list(merged.values())
 
 
@@ -149,20 +159,35 @@ def table1(run_dirs: Iterable[str | Path], merge: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
-def curve(run_dirs: Iterable[str | Path], last: int = 3) -> str:
+def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False) -> str:
     """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
     algorithm's seeds) with the share of evaluation ants ending on their backs where the
     run records it (``eval/flipped_final``, mean over seeds), then each algorithm's mean
     ± SEM over seeds of each seed's mean over the run's last ``last`` evaluations, a
-    steadier summary of where a noisy curve ends than its last point."""
+    steadier summary of where a noisy curve ends than its last point.
+
+    ``common`` keeps only the evaluations at env steps every given run evaluated, so that
+    runs evaluated at different intervals summarise the same points of training (with a
+    ``last`` past their number, each seed's mean over the whole curve)."""
     if last < 1:
         raise ValueError(f"last must be >= 1, got {last}")
+    run_dirs = list(run_dirs)
+    evaluated = {}
+    for run_dir in run_dirs:
+        evaluated[run_dir] = [r for r in read_metrics(run_dir)
+                              if math.isfinite(r.get("eval/success_any", math.nan))]
+        if not evaluated[run_dir]:
+            raise ValueError(f"{run_dir} has no evaluation in metrics.csv yet")
+    if common:
+        shared = set.intersection(*({int(r["env_steps"]) for r in rows}
+                                    for rows in evaluated.values()))
+        if not shared:
+            raise ValueError("the runs share no evaluated env step")
+        evaluated = {d: [r for r in rows if int(r["env_steps"]) in shared]
+                     for d, rows in evaluated.items()}
     blocks = []
     for run_dir in run_dirs:
-        rows = [r for r in read_metrics(run_dir)
-                if math.isfinite(r.get("eval/success_any", math.nan))]
-        if not rows:
-            raise ValueError(f"{run_dir} has no evaluation in metrics.csv yet")
+        rows = evaluated[run_dir]
         env = read_config(run_dir)["config"]["env"]
         algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
         flips = any(math.isfinite(r.get("eval/flipped_final", math.nan)) for r in rows)

@@ -475,6 +475,16 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
     gap = _rewrite_success(run, tmp_path / "gap", {(1, label): ("", "") for label in LABELS})
     lines = tables.curve([gap], last=2).splitlines()
     assert len(lines) == 5 and _cells(lines[4])[3:] == ["0.800 ± 0.150", "0.800 ± 0.100"]
+    # common: the full run is cut to the evaluations the gap run has, and summarised over them
+    both = tables.curve([run, gap], last=2, common=True).split("\n\n")
+    assert [ln.split("|")[3:] for ln in both[0].splitlines()] == \
+        [ln.split("|")[3:] for ln in both[1].splitlines()]
+    assert "0.800 ± 0.150" in both[0].splitlines()[-1]
+    assert len(tables.curve([run, gap], last=2).split("\n\n")[0].splitlines()) == 6
+    none = _rewrite_success(run, tmp_path / "none", {(e, label): ("", "") for e in (0, 2)
+                                                      for label in LABELS})
+    with pytest.raises(ValueError, match="share no evaluated env step"):
+        tables.curve([gap, none], common=True)
     rows = _csv_rows(run)
     flipped = {"s3-s0": 0.5, "s3-s1": 1.0, "hrac-s0": 0.0, "hrac-s1": 0.2}
     for r in rows:
@@ -490,12 +500,16 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
         tables.curve([run], last=0)
 
 
-def _one_algorithm(src: Path, dst: Path, algo: str, drop_epoch: int | None = None) -> Path:
-    """A copy of the run holding only ``algo``'s members, renumbered, as a program of
-    that algorithm alone writes it; ``drop_epoch`` leaves that epoch's rows out."""
+def _one_algorithm(src: Path, dst: Path, algo: str, drop_epoch: int | None = None,
+                   seeds: tuple[int, ...] | None = None) -> Path:
+    """A copy of the run holding only ``algo``'s members (``"*"``: every algorithm's;
+    ``seeds``: only those seeds'), renumbered, as a program of those members alone writes
+    it; ``drop_epoch`` leaves that epoch's rows out."""
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
     record = json.loads((dst / "config.json").read_text())
-    keep = [i for i, label in enumerate(record["labels"]) if label.split("-")[0] == algo]
+    keep = [i for i, label in enumerate(record["labels"])
+            if algo in ("*", label.split("-")[0])
+            and (seeds is None or int(label.rsplit("-s", 1)[1]) in seeds)]
     record["labels"] = [record["labels"][i] for i in keep]
     record["hypers"] = [record["hypers"][i] for i in keep]
     (dst / "config.json").write_text(json.dumps(record))
@@ -525,8 +539,20 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     assert tables.table1([hrac, s3], merge=True) == tables.table1([whole])
     assert len(tables.provenance([s3, hrac]).splitlines()) == 4  # a row per program
     # what is not one population split by algorithm is refused, saying why
-    with pytest.raises(ValueError, match=r"'s3'\] in both"):
+    with pytest.raises(ValueError, match=r"member\(s\) \['s3-s0', 's3-s1'\] in both"):
         tables.table1([s3, s3], merge=True)
+    # a population split by seed pools the seeds of each algorithm
+    seed0 = _one_algorithm(whole, tmp_path / "seed0", "*", seeds=(0,))
+    seed1 = _one_algorithm(whole, tmp_path / "seed1", "*", seeds=(1,))
+    assert tables.table1([seed0, seed1], merge=True) == tables.table1([whole])
+    hrac0 = _one_algorithm(whole, tmp_path / "hrac0", "hrac", seeds=(0,))
+    hrac1 = _one_algorithm(whole, tmp_path / "hrac1", "hrac", seeds=(1,))
+    assert tables.table1([hrac1, s3, hrac0], merge=True) == tables.table1([whole])
+    # HRAC from one seed alone: its cell is that seed's, SEM 0
+    assert _cells(tables.table1([s3, hrac1], merge=True).splitlines()[2])[3:5] == \
+        ["0.200 ± 0.100", "0.900 ± 0.000"]
+    with pytest.raises(ValueError, match=r"member\(s\) \['s3-s1'\] in both"):
+        tables.table1([s3, seed1], merge=True)
     other = _one_algorithm(whole, tmp_path / "wider", "hrac")
     record = json.loads((other / "config.json").read_text())
     record["config"]["num_envs"] += 1
@@ -560,6 +586,7 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     with_failures = cli.main([str(run_dir), "--failures"])
     assert with_failures.startswith(text) and "Failed evaluation episodes:" in with_failures
     with_curve = cli.main([str(run_dir), "--curve", "--last", "2"])
+    assert cli.main([str(run_dir), "--curve", "--last", "2", "--common"]) == with_curve  # one run
     assert with_curve.startswith(text) and "mean of the last 2 evaluations" in with_curve
     with pytest.raises(SystemExit):
         cli.main([str(run_dir), "--curve", "--last", "0"])
