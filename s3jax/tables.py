@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from s3jax.checkpoint import recorded_env_overrides, setting_diffs
+from s3jax.checkpoint import field_diffs, recorded_env_overrides, setting_diffs
 from s3jax.figures import (
     algorithm_of,
     eval_record_epochs,
@@ -95,6 +95,12 @@ def _steps(n: int) -> str:
 MERGE_FREE_FIELDS = ("algo", "seed", "total_env_steps", "eval_every", "update_unroll")
 
 
+def _hyper_of(record: dict, algo: str) -> dict:
+    """The hyperparameters of ``algo``'s first member in a run record."""
+    i = next(i for i, label in enumerate(record["labels"]) if algorithm_of(label) == algo)
+    return record["hypers"][i]
+
+
 def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dict]:
     """One evaluation per task: the union of the members of that task's runs, which must
     be one population split by algorithm or by seed (ValueError naming what differs): an
@@ -119,6 +125,9 @@ def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dic
                        & {m for ms in e["labels"].values() for m in ms})
         if twice:
             diffs.append(f"member(s) {twice} in both")
+        for algo in sorted(set(labels) & set(e["labels"])):  # pooled seeds: the same arm
+            diffs += field_diffs(_hyper_of(base, algo), _hyper_of(record, algo),
+                                 prefix=f"{algo} hyper.", names=names)
         if diffs:
             raise ValueError(f"cannot merge {run_dir} into {base_dir}'s row:\n  "
                              + "\n  ".join(diffs))

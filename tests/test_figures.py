@@ -553,6 +553,12 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
         ["0.200 ± 0.100", "0.900 ± 0.000"]
     with pytest.raises(ValueError, match=r"member\(s\) \['s3-s1'\] in both"):
         tables.table1([s3, seed1], merge=True)
+    record = json.loads((hrac1 / "config.json").read_text())
+    beta = record["hypers"][0]["beta"]
+    record["hypers"][0]["beta"] = beta + 1.0  # the same label, another arm: not pooled
+    (hrac1 / "config.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=rf"hrac hyper.beta: hrac0 {beta!r} vs hrac1 {beta + 1.0!r}"):
+        tables.table1([hrac0, hrac1], merge=True)
     other = _one_algorithm(whole, tmp_path / "wider", "hrac")
     record = json.loads((other / "config.json").read_text())
     record["config"]["num_envs"] += 1
