@@ -107,15 +107,18 @@ def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dic
     algorithm in several runs pools its seeds, a member (label) in two is refused."""
     merged: dict[str, dict] = {}
     first: dict[str, tuple[Path, dict]] = {}
+    arms: dict[str, dict[str, tuple[Path, dict]]] = {}  # env -> algo -> first run, hypers
     for run_dir, e in zip(run_dirs, evaluations, strict=True):
+        record = read_config(run_dir)
         if e["env"] not in merged:
             merged[e["env"]] = {**e, "labels": {a: list(v) for a, v in e["labels"].items()},
                                 "values": {m: {a: list(v) for a, v in per_algo.items()}
                                            for m, per_algo in e["values"].items()}}
-            first[e["env"]] = (run_dir, read_config(run_dir))
+            first[e["env"]] = (run_dir, record)
+            arms[e["env"]] = {a: (run_dir, _hyper_of(record, a)) for a in e["labels"]}
             continue
         base_dir, base = first[e["env"]]
-        record, names = read_config(run_dir), (base_dir.name, run_dir.name)
+        names = (base_dir.name, run_dir.name)
         diffs = setting_diffs(base, record, skip=MERGE_FREE_FIELDS, names=names)
         if e["env_steps"] != merged[e["env"]]["env_steps"]:
             diffs.append(f"last evaluation at {merged[e['env']]['env_steps']:,} vs "
@@ -125,14 +128,16 @@ def merge_evaluations(run_dirs: list[Path], evaluations: list[dict]) -> list[dic
                        & {m for ms in e["labels"].values() for m in ms})
         if twice:
             diffs.append(f"member(s) {twice} in both")
-        for algo in sorted(set(labels) & set(e["labels"])):  # pooled seeds: the same arm
-            diffs += field_diffs(_hyper_of(base, algo), _hyper_of(record, algo),
-                                 prefix=f"{algo} hyper.", names=names)
+        for algo in sorted(set(arms[e["env"]]) & set(e["labels"])):  # pooled: the same arm
+            arm_dir, hyper = arms[e["env"]][algo]
+            diffs += field_diffs(hyper, _hyper_of(record, algo), prefix=f"{algo} hyper.",
+                                 names=(arm_dir.name, run_dir.name))
         if diffs:
             raise ValueError(f"cannot merge {run_dir} into {base_dir}'s row:\n  "
                              + "\n  ".join(diffs))
         for algo, members in e["labels"].items():
             labels.setdefault(algo, []).extend(members)
+            arms[e["env"]].setdefault(algo, (run_dir, _hyper_of(record, algo)))
         for metric, per_algo in e["values"].items():
             for algo, v in per_algo.items():
                 values.setdefault(metric, {}).setdefault(algo, []).extend(v)

@@ -548,6 +548,7 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     hrac0 = _one_algorithm(whole, tmp_path / "hrac0", "hrac", seeds=(0,))
     hrac1 = _one_algorithm(whole, tmp_path / "hrac1", "hrac", seeds=(1,))
     assert tables.table1([hrac1, s3, hrac0], merge=True) == tables.table1([whole])
+    assert tables.table1([s3, hrac0, hrac1], merge=True) == tables.table1([whole])
     # HRAC from one seed alone: its cell is that seed's, SEM 0
     assert _cells(tables.table1([s3, hrac1], merge=True).splitlines()[2])[3:5] == \
         ["0.200 ± 0.100", "0.900 ± 0.000"]
@@ -557,8 +558,10 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     beta = record["hypers"][0]["beta"]
     record["hypers"][0]["beta"] = beta + 1.0  # the same label, another arm: not pooled
     (hrac1 / "config.json").write_text(json.dumps(record))
-    with pytest.raises(ValueError, match=rf"hrac hyper.beta: hrac0 {beta!r} vs hrac1 {beta + 1.0!r}"):
-        tables.table1([hrac0, hrac1], merge=True)
+    for order in ([hrac0, hrac1], [s3, hrac0, hrac1]):  # HRAC first in the second run
+        with pytest.raises(ValueError,
+                           match=rf"hrac hyper.beta: hrac0 {beta!r} vs hrac1 {beta + 1.0!r}"):
+            tables.table1(order, merge=True)
     other = _one_algorithm(whole, tmp_path / "wider", "hrac")
     record = json.loads((other / "config.json").read_text())
     record["config"]["num_envs"] += 1
