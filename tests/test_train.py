@@ -150,6 +150,25 @@ def test_three_algorithms_differ_only_by_coefficients(population):
     assert "train/flipped_final" not in history[-1]  # a point mass has no back to land on
 
 
+def test_a_member_trains_alike_alone_or_in_a_population(population):
+    """No member's training reads another's: S3 seed 0 trained alone for the fixture's
+    three epochs matches the population's S3 member to float rounding (XLA's batched
+    kernels round differently by batch shape, so not bitwise). A leak across the member
+    axis (a mean or a sample over it) would move it by far more."""
+    trainer, hypers, state, history, _ = population
+    one = stack_hypers([algorithm_hyper("s3")])
+    alone = trainer.init_population(jnp.stack([jax.random.PRNGKey(0)]), one)
+    for epoch in range(3):
+        alone, metrics = trainer.epoch_population(alone, one, epoch)
+    for mine, theirs in zip(jax.tree.leaves(alone.agent), jax.tree.leaves(state.agent),
+                            strict=True):
+        np.testing.assert_allclose(np.asarray(mine)[0], np.asarray(theirs)[2],
+                                   rtol=1e-4, atol=1e-5)
+    for name in ("env_steps", "train/success_any", "mdn/nll", "s3/shaping"):
+        np.testing.assert_allclose(np.asarray(metrics[name])[0],
+                                   np.asarray(history[-1][name])[2], rtol=1e-4, atol=1e-5)
+
+
 def test_the_manager_reward_carries_each_periods_potential():
     """The epoch stores r~_k = 0.1 r_ext + gamma Phi_k - Phi_{k-1} with Phi_k the MDN's
     dispersion at period k's own (s_k, g_k), Phi_{-1} = 0 at every episode start, and
