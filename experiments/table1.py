@@ -22,7 +22,8 @@ upright and on its back, and what a plain penalty at the run's beta charges less
 latter. ``--curve`` adds each run's any-step success at every evaluation (and the
 share of ants ending on their backs), closing with each algorithm's mean over seeds of
 each seed's mean over the last ``--last`` evaluations; ``--common`` keeps only the env
-steps every given run evaluated, to compare runs evaluated at different intervals.
+steps every given run evaluated, to compare runs evaluated at different intervals, and
+with ``--merge`` a task's runs give one curve of their pooled members.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ def main(argv: list[str] | None = None) -> str:
         if args.postures:
             text += f"\nDispersion by posture:\n\n{tables.postures(args.runs)}"
         if args.curve:
-            text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common)}"
+            text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common, args.merge)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

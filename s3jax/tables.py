@@ -173,7 +173,16 @@ def table1(run_dirs: Iterable[str | Path], merge: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
-def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False) -> str:
+def _shared_steps(rows_by_run: Iterable[list[dict]]) -> set[int]:
+    """The env steps at which every run of ``rows_by_run`` evaluated."""
+    shared = set.intersection(*({int(r["env_steps"]) for r in rows} for rows in rows_by_run))
+    if not shared:
+        raise ValueError("the runs share no evaluated env step")
+    return shared
+
+
+def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
+          merge: bool = False) -> str:
     """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
     algorithm's seeds) with the share of evaluation ants ending on their backs where the
     run records it (``eval/flipped_final``, mean over seeds), then each algorithm's mean
@@ -182,10 +191,12 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False) -
 
     ``common`` keeps only the evaluations at env steps every given run evaluated, so that
     runs evaluated at different intervals summarise the same points of training (with a
-    ``last`` past their number, each seed's mean over the whole curve)."""
+    ``last`` past their number, each seed's mean over the whole curve). ``merge`` makes
+    one curve per task of runs that split one population by algorithm or seed (refused
+    as :func:`merge_evaluations` refuses), at the env steps all of them evaluated."""
     if last < 1:
         raise ValueError(f"last must be >= 1, got {last}")
-    run_dirs = list(run_dirs)
+    run_dirs = [Path(d) for d in run_dirs]
     evaluated = {}
     for run_dir in run_dirs:
         evaluated[run_dir] = [r for r in read_metrics(run_dir)
@@ -193,44 +204,50 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False) -
         if not evaluated[run_dir]:
             raise ValueError(f"{run_dir} has no evaluation in metrics.csv yet")
     if common:
-        shared = set.intersection(*({int(r["env_steps"]) for r in rows}
-                                    for rows in evaluated.values()))
-        if not shared:
-            raise ValueError("the runs share no evaluated env step")
+        shared = _shared_steps(evaluated.values())
         evaluated = {d: [r for r in rows if int(r["env_steps"]) in shared]
                      for d, rows in evaluated.items()}
+    envs = {d: read_config(d)["config"]["env"] for d in run_dirs}
+    if merge:
+        merge_evaluations(run_dirs, [last_evaluation(d) for d in run_dirs])
+        by_env: dict[str, list[Path]] = defaultdict(list)
+        for d in run_dirs:
+            by_env[envs[d]].append(d)
+        groups = list(by_env.values())
+    else:
+        groups = [[d] for d in run_dirs]
     blocks = []
-    for run_dir in run_dirs:
-        rows = evaluated[run_dir]
-        env = read_config(run_dir)["config"]["env"]
+    for group in groups:
+        shared = _shared_steps(evaluated[d] for d in group)
+        rows = [r for d in group for r in evaluated[d] if int(r["env_steps"]) in shared]
+        env, name = envs[group[0]], " + ".join(d.name for d in group)
         algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
         flips = any(math.isfinite(r.get("eval/flipped_final", math.nan)) for r in rows)
         head = ["Task", "run", "env steps / member", *(NAMES.get(a, a) for a in algos)]
         if flips:
             head.append(f"on their backs ({' / '.join(NAMES.get(a, a) for a in algos)})")
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        epochs = sorted({r["epoch"] for r in rows})
-        for epoch in epochs:
-            at = [r for r in rows if r["epoch"] == epoch]
+        steps = sorted(shared)
+        for step in steps:
+            at = [r for r in rows if int(r["env_steps"]) == step]
             cells = [_cell(*mean_sem([r["eval/success_any"] for r in at
                                       if algorithm_of(r["label"]) == a])[:2]) for a in algos]
             if flips:
                 shares = [mean_sem([r.get("eval/flipped_final", math.nan) for r in at
                                     if algorithm_of(r["label"]) == a])[0] for a in algos]
                 cells.append(" / ".join(_num(x, ".2f") or "-" for x in shares))
-            lines.append("| " + " | ".join([TASKS.get(env, env), Path(run_dir).name,
-                                            _steps(int(at[0]["env_steps"])), *cells]) + " |")
-        tail = epochs[-last:]
+            lines.append("| " + " | ".join([TASKS.get(env, env), name, _steps(step),
+                                            *cells]) + " |")
+        tail = steps[-last:]
         per_seed: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
         for r in rows:
-            if r["epoch"] in tail:
+            if int(r["env_steps"]) in tail:
                 per_seed[algorithm_of(r["label"])][r["label"]].append(r["eval/success_any"])
         means = [_cell(*mean_sem([float(np.mean(v)) for v in per_seed[a].values()])[:2])
                  for a in algos]
-        steps = {r["epoch"]: int(r["env_steps"]) for r in rows}
-        span = f"{_steps(steps[tail[0]])}-{_steps(steps[tail[-1]])}"
+        span = f"{_steps(tail[0])}-{_steps(tail[-1])}"
         lines.append("| " + " | ".join([
-            TASKS.get(env, env), Path(run_dir).name,
+            TASKS.get(env, env), name,
             f"mean of the last {len(tail)} evaluations per seed ({span})", *means,
             *([""] if flips else [])]) + " |")
         blocks.append("\n".join(lines) + "\n")

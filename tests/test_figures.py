@@ -545,6 +545,13 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     seed0 = _one_algorithm(whole, tmp_path / "seed0", "*", seeds=(0,))
     seed1 = _one_algorithm(whole, tmp_path / "seed1", "*", seeds=(1,))
     assert tables.table1([seed0, seed1], merge=True) == tables.table1([whole])
+    # and one curve of the pooled seeds, the whole run's but for the run column
+    pooled = tables.curve([seed0, seed1], merge=True).splitlines()
+    assert [ln.split("|")[3:] for ln in pooled] == \
+        [ln.split("|")[3:] for ln in tables.curve([whole]).splitlines()]
+    assert _cells(pooled[2])[1] == "seed0 + seed1"
+    with pytest.raises(ValueError, match="in both"):
+        tables.curve([s3, seed1], merge=True)
     hrac0 = _one_algorithm(whole, tmp_path / "hrac0", "hrac", seeds=(0,))
     hrac1 = _one_algorithm(whole, tmp_path / "hrac1", "hrac", seeds=(1,))
     assert tables.table1([hrac1, s3, hrac0], merge=True) == tables.table1([whole])
