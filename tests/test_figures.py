@@ -500,11 +500,11 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
         tables.curve([run], last=0)
 
 
-def _one_algorithm(src: Path, dst: Path, algo: str, drop_epoch: int | None = None,
+def _sub_run(src: Path, dst: Path, algo: str, drop_epoch: int | None = None,
                    seeds: tuple[int, ...] | None = None) -> Path:
     """A copy of the run holding only ``algo``'s members (``"*"``: every algorithm's;
     ``seeds``: only those seeds'), renumbered, as a program of those members alone writes
-    it; ``drop_epoch`` leaves that epoch's rows out."""
+    it (a run split by algorithm or seed); ``drop_epoch`` leaves that epoch's rows out."""
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoints", "tb", "eval"))
     record = json.loads((dst / "config.json").read_text())
     keep = [i for i, label in enumerate(record["labels"])
@@ -530,8 +530,8 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     chosen = {(last, "s3-s0"): (0.1, 0.0), (last, "s3-s1"): (0.3, 0.2),
               (last, "hrac-s0"): (0.5, 0.5), (last, "hrac-s1"): (0.9, 0.7)}
     whole = _rewrite_success(run_dir, tmp_path / "whole", chosen, env="antmaze")
-    s3 = _one_algorithm(whole, tmp_path / "s3", "s3")
-    hrac = _one_algorithm(whole, tmp_path / "hrac", "hrac")
+    s3 = _sub_run(whole, tmp_path / "s3", "s3")
+    hrac = _sub_run(whole, tmp_path / "hrac", "hrac")
     assert _cells(tables.table1([s3]).splitlines()[0])[3:5] == ["S3", "paper S3"]
     # unmerged, each program is its own row pair; merged, they are the whole run's
     assert len(tables.table1([s3, hrac]).splitlines()) == 6
@@ -542,8 +542,8 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     with pytest.raises(ValueError, match=r"member\(s\) \['s3-s0', 's3-s1'\] in both"):
         tables.table1([s3, s3], merge=True)
     # a population split by seed pools the seeds of each algorithm
-    seed0 = _one_algorithm(whole, tmp_path / "seed0", "*", seeds=(0,))
-    seed1 = _one_algorithm(whole, tmp_path / "seed1", "*", seeds=(1,))
+    seed0 = _sub_run(whole, tmp_path / "seed0", "*", seeds=(0,))
+    seed1 = _sub_run(whole, tmp_path / "seed1", "*", seeds=(1,))
     assert tables.table1([seed0, seed1], merge=True) == tables.table1([whole])
     # and one curve of the pooled seeds, the whole run's but for the run column
     pooled = tables.curve([seed0, seed1], merge=True).splitlines()
@@ -552,8 +552,8 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     assert _cells(pooled[2])[1] == "seed0 + seed1"
     with pytest.raises(ValueError, match="in both"):
         tables.curve([s3, seed1], merge=True)
-    hrac0 = _one_algorithm(whole, tmp_path / "hrac0", "hrac", seeds=(0,))
-    hrac1 = _one_algorithm(whole, tmp_path / "hrac1", "hrac", seeds=(1,))
+    hrac0 = _sub_run(whole, tmp_path / "hrac0", "hrac", seeds=(0,))
+    hrac1 = _sub_run(whole, tmp_path / "hrac1", "hrac", seeds=(1,))
     assert tables.table1([hrac1, s3, hrac0], merge=True) == tables.table1([whole])
     assert tables.table1([s3, hrac0, hrac1], merge=True) == tables.table1([whole])
     # HRAC from one seed alone: its cell is that seed's, SEM 0
@@ -569,7 +569,7 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
         with pytest.raises(ValueError,
                            match=rf"hrac hyper.beta: hrac0 {beta!r} vs hrac1 {beta + 1.0!r}"):
             tables.table1(order, merge=True)
-    other = _one_algorithm(whole, tmp_path / "wider", "hrac")
+    other = _sub_run(whole, tmp_path / "wider", "hrac")
     record = json.loads((other / "config.json").read_text())
     record["config"]["num_envs"] += 1
     record["config"]["total_env_steps"] *= 2  # a longer budget alone would be fine
@@ -579,13 +579,13 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     assert "total_env_steps" not in str(err.value)
     physics = {}
     for name, ls in (("ls4", 4), ("ls10", 10)):  # as recorded by a run: its env's fields
-        physics[name] = _one_algorithm(whole, tmp_path / name, "s3" if ls == 4 else "hrac")
+        physics[name] = _sub_run(whole, tmp_path / name, "s3" if ls == 4 else "hrac")
         record = json.loads((physics[name] / "config.json").read_text())
         record["env_config"] = {"ls_iterations": ls, "iterations": 10}
         (physics[name] / "config.json").write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"env_config.ls_iterations: ls4 4 vs ls10 10"):
         tables.table1([physics["ls4"], physics["ls10"]], merge=True)
-    shorter = _one_algorithm(whole, tmp_path / "shorter", "hrac", drop_epoch=last)
+    shorter = _sub_run(whole, tmp_path / "shorter", "hrac", drop_epoch=last)
     with pytest.raises(ValueError, match="last evaluation at"):
         tables.table1([s3, shorter], merge=True)
 
