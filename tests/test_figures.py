@@ -501,7 +501,7 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
 
 
 def _sub_run(src: Path, dst: Path, algo: str, drop_epoch: int | None = None,
-                   seeds: tuple[int, ...] | None = None) -> Path:
+             seeds: tuple[int, ...] | None = None) -> Path:
     """A copy of the run holding only ``algo``'s members (``"*"``: every algorithm's;
     ``seeds``: only those seeds'), renumbered, as a program of those members alone writes
     it (a run split by algorithm or seed); ``drop_epoch`` leaves that epoch's rows out."""
