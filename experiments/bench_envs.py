@@ -142,7 +142,7 @@ def main() -> None:
     p.add_argument("--out", default=None, help="also append the table to this file")
     a = p.parse_args()
     overrides = dict(parse_override(o) for o in a.override)
-    names = a.envs.split(",") + ([] if a.no_yardstick else [YARDSTICK])
+    names = ([] if a.no_yardstick else [YARDSTICK]) + a.envs.split(",")  # a cut run keeps it
     batches = [int(b) for b in a.batch_sizes.split(",")]
     rows = run(names, batches, a.steps, a.repeats, overrides)
     device = jax.devices()[0]

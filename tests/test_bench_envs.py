@@ -34,3 +34,21 @@ def test_out_collects_each_calls_table_with_its_settings(tmp_path, monkeypatch):
     assert rows[0].startswith("| antfall | 8 | 200 | 1,000 |")
     assert rows[1].startswith("| antfall | 8 | 100 | 500 |")
     assert lines.index(headers[0]) < lines.index(rows[0]) < lines.index(headers[1]) < lines.index(rows[1])
+
+
+def test_the_yardstick_runs_first_so_a_cut_run_has_printed_it(tmp_path, monkeypatch):
+    """The probes give a bench a timeout; Brax's ant goes first so that its row, the
+    ratio's denominator, is printed even when the tasks after it are cut off."""
+    seen = []
+
+    def fake_run(names, batches, steps, repeats, overrides):
+        seen.append(names)
+        return [{"env": name, "batch": batches[0], "oom": False, "control": 1.0,
+                 "physics": 5.0, "call_s": 0.5, "compile_s": 1.0} for name in names]
+
+    monkeypatch.setattr(bench_envs, "run", fake_run)
+    monkeypatch.setattr(sys, "argv", ["bench_envs", "--envs", "antmaze,antfall", "--batch-sizes", "8"])
+    bench_envs.main()
+    monkeypatch.setattr(sys, "argv", ["bench_envs", "--envs", "antfall", "--no-yardstick"])
+    bench_envs.main()
+    assert seen == [[bench_envs.YARDSTICK, "antmaze", "antfall"], ["antfall"]]

@@ -316,3 +316,40 @@ def test_gpu_profile_updates_times_every_variant_then_triton_gemms(tmp_path):
     assert f"--out {tmp_path}/profile_updates.md | XLA_FLAGS= |" in first
     triton = blocks["XLA_FLAGS=--xla_gpu_triton_gemm_any=True"]
     assert "--parts worker,manager" in triton and "XLA_FLAGS=--xla_gpu_triton_gemm_any=True" in triton
+
+
+def test_gpu_planning_probe_reaches_each_bench_with_its_settings(tmp_path):
+    """``experiments/gpu_planning_probe.sh``, the call for what planning lacks: the two
+    AntFall epochs reach bench_train.py with their members and physics, the checkpoint
+    step bench_checkpoint.py with its seeds, the three physics rows bench_envs.py at
+    the 5 x 256 envs of one algorithm's members with their overrides, and the yardstick
+    bench_envs.py with Brax's ant at its own batch; the benches' other lines are left
+    out. A fake python echoes each command as a line each step's filter keeps."""
+    fake = 'echo "| antfall | $* |"; echo "antfall $* physics steps/s"; echo "noise"\n'
+    blocks = {label: " ".join(rows) for label, rows in run_probe(
+        tmp_path, fake, "gpu_planning_probe.sh").items()}
+    physics = "4. AntFall physics, 1280 envs, "
+    assert sorted(blocks) == sorted([
+        "1. AntFall epoch, 15 members, line search 4",
+        "2. checkpoint writes and reads, AntMaze, seeds [0,1,2,3,4] of each algorithm",
+        "3. AntFall epoch, 5 members, RK4, line search 4",
+        physics + "integrator=rk4", physics + "substeps=20", physics + "euler as the envs step",
+        "5. yardstick, 8192 envs"])
+    assert not any("noise" in v for v in blocks.values())
+    epoch = blocks["1. AntFall epoch, 15 members, line search 4"]
+    assert "bench_train.py --envs antfall --num-envs 256 --worker-utd 0.1" in epoch
+    assert "--members 15 --set env_overrides={ls_iterations: 4}" in epoch
+    rk4_epoch = blocks["3. AntFall epoch, 5 members, RK4, line search 4"]
+    assert "--members 5 --set env_overrides={integrator: rk4, ls_iterations: 4}" in rk4_epoch
+    assert "bench_checkpoint.py --env antmaze" in blocks[
+        "2. checkpoint writes and reads, AntMaze, seeds [0,1,2,3,4] of each algorithm"]
+    rows = {k[len(physics):]: v for k, v in blocks.items() if k.startswith(physics)}
+    for overrides, row in rows.items():
+        assert row.startswith("| antfall | experiments/bench_envs.py --envs antfall --batch-sizes 1280 ")
+        assert "--no-yardstick" in row and row.endswith(f"--out {tmp_path}/physics_1280.md |")
+        assert row.count("--override") == (overrides != "euler as the envs step")
+    assert "--override integrator=rk4 " in rows["integrator=rk4"]
+    assert "--override substeps=20 " in rows["substeps=20"]
+    yardstick = blocks["5. yardstick, 8192 envs"]
+    assert "bench_envs.py --batch-sizes 8192 --steps 20" in yardstick
+    assert "--no-yardstick" not in yardstick and "--envs" not in yardstick
