@@ -31,9 +31,7 @@ physics() {  # label, then bench_envs.py arguments (an XLA_FLAGS=... word first 
   local label=$1 flags=""; shift
   [[ ${1:-} == XLA_FLAGS=* ]] && { flags=${1#XLA_FLAGS=}; shift; }
   echo "== physics, $label"
-  XLA_FLAGS=$(xla_flags "$flags") timeout 150 $py experiments/bench_envs.py --envs antfall \
-    --steps 20 --repeats 2 --no-yardstick --batch-sizes "$batch" --out "$out/physics.md" "$@" \
-    2>&1 | keep
+  XLA_FLAGS=$(xla_flags "$flags") antfall_physics 150 "$batch" --out "$out/physics.md" "$@" | keep
 }
 physics "euler 10/10 (default)"
 physics "euler 10/4" --override ls_iterations=4

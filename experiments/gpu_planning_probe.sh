@@ -51,9 +51,8 @@ timeout "${T3:-240}" $py experiments/bench_train.py "${reduced[@]}" --members "$
 physics_batch=${PHYSICS_BATCH:-1280}
 for overrides in "integrator=rk4" "substeps=20" ""; do
   echo "== 4. AntFall physics, $physics_batch envs, ${overrides:-euler as the envs step}"
-  timeout "${T4:-80}" $py experiments/bench_envs.py --envs antfall --batch-sizes "$physics_batch" \
-    --steps 20 --repeats 2 --no-yardstick ${overrides:+--override $overrides} \
-    --out "$out/physics_$physics_batch.md" 2>&1 | grep -E "^\| antfall|Error"
+  antfall_physics "${T4:-80}" "$physics_batch" ${overrides:+--override $overrides} \
+    --out "$out/physics_$physics_batch.md" | grep -E "^\| antfall|Error"
 done
 echo "== 5. yardstick, ${YARDSTICK_BATCH:-8192} envs"
 timeout "${T5:-200}" $py experiments/bench_envs.py --batch-sizes "${YARDSTICK_BATCH:-8192}" \

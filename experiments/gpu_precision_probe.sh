@@ -30,8 +30,7 @@ done
 physics() {  # label, then bench_envs.py arguments
   local label=$1; shift
   echo "== physics, $label"
-  timeout 150 $py experiments/bench_envs.py --envs antfall --steps 20 --repeats 2 --no-yardstick \
-    --batch-sizes "$batch" --out "$out/physics.md" "$@" 2>&1 | grep -E "^\| antfall|Error" | tail -1
+  antfall_physics 150 "$batch" --out "$out/physics.md" "$@" | grep -E "^\| antfall|Error" | tail -1
 }
 physics "euler 10/4, default precision" --override ls_iterations=4 --override matmul_precision=default
 physics "euler 10/4, highest" --override ls_iterations=4 --override matmul_precision=highest

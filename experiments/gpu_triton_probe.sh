@@ -21,9 +21,7 @@ triton=--xla_gpu_triton_gemm_any=True
 physics() {  # the row's XLA flags ("" for none; the caller's come first), label, overrides
   local flags label=$2; flags=$(xla_flags "$1"); shift 2
   echo "== $label${flags:+, XLA_FLAGS=$flags}"
-  XLA_FLAGS=$flags timeout 150 $py experiments/bench_envs.py --envs antfall \
-    --steps 20 --repeats 2 --no-yardstick --batch-sizes "$batch" "$@" 2>&1 \
-    | tee -a "$log" | grep -E "^\| antfall|Error" | tail -2
+  XLA_FLAGS=$flags antfall_physics 150 "$batch" "$@" | tee -a "$log" | grep -E "^\| antfall|Error" | tail -2
 }
 physics "" "euler 10/4" --override ls_iterations=4
 physics "$triton" "euler 10/4" --override ls_iterations=4

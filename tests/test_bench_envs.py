@@ -36,7 +36,7 @@ def test_out_collects_each_calls_table_with_its_settings(tmp_path, monkeypatch):
     assert lines.index(headers[0]) < lines.index(rows[0]) < lines.index(headers[1]) < lines.index(rows[1])
 
 
-def test_the_yardstick_runs_first_so_a_cut_run_has_printed_it(tmp_path, monkeypatch):
+def test_the_yardstick_runs_first_so_a_cut_run_has_printed_it(monkeypatch):
     """The probes give a bench a timeout; Brax's ant goes first so that its row, the
     ratio's denominator, is printed even when the tasks after it are cut off."""
     seen = []
