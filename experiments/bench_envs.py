@@ -8,6 +8,12 @@ XLA_FLAGS), so a probe's rows of several settings collect in one file.
 
     python -m experiments.bench_envs --batch-sizes 1,16,128 --steps 20 --out bench.md
     python -m experiments.bench_envs --override iterations=1 --override frictionless_walls=true
+    python -m experiments.bench_envs --envs "" --ant-solver 10/10 --batch-sizes 8192
+
+The yardstick is light on two counts: Brax runs its ant's Newton solver for 1 iteration
+and 4 line-search steps (these tasks: 10 / 10 by default), and only its 4 foot spheres
+collide (these tasks: 54-109 contacts). ``--ant-solver I/L`` gives the ant this
+project's solver caps, so the ratio at the same solver is the contacts' share.
 """
 
 from __future__ import annotations
@@ -45,10 +51,26 @@ def parse_override(text: str) -> tuple[str, object]:
         return key, value
 
 
-def make_env(name: str, overrides: dict) -> tuple[object, int, float]:
-    """(env, physics steps per control step, action limit) for a bench entry."""
+def parse_solver(text: str) -> tuple[int, int]:
+    """'I/L' -> (Newton iterations, line-search iterations), both positive."""
+    try:
+        iterations, ls_iterations = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ITERATIONS/LS_ITERATIONS, e.g. 10/10, got {text!r}") from None
+    if iterations < 1 or ls_iterations < 1:
+        raise argparse.ArgumentTypeError(f"solver iterations must be positive, got {text!r}")
+    return iterations, ls_iterations
+
+
+def make_env(name: str, overrides: dict, ant_solver: tuple[int, int] | None = None
+             ) -> tuple[object, int, float]:
+    """(env, physics steps per control step, action limit) for a bench entry; the
+    overrides are the tasks', ``ant_solver`` (iterations, line search) the yardstick's."""
     if name == YARDSTICK:
         env = brax.envs.get_environment("ant", backend="mjx")
+        if ant_solver is not None:
+            env.sys = env.sys.tree_replace(
+                {"opt.iterations": ant_solver[0], "opt.ls_iterations": ant_solver[1]})
         return env, int(env._n_frames), 1.0
     env = envs_mjx.make(name, **overrides)
     return env, env.n_frames, env.action_limit
@@ -92,11 +114,12 @@ def is_oom(err: Exception) -> bool:
     return "resource_exhausted" in text or "out of memory" in text
 
 
-def run(names: list[str], batches: list[int], steps: int, repeats: int, overrides: dict) -> list[dict]:
+def run(names: list[str], batches: list[int], steps: int, repeats: int, overrides: dict,
+        ant_solver: tuple[int, int] | None = None) -> list[dict]:
     """Bench rows (one per env and batch); an env's sweep stops at its first OOM."""
     rows = []
     for name in names:
-        env, n_frames, limit = make_env(name, overrides)
+        env, n_frames, limit = make_env(name, overrides, ant_solver)
         for batch in batches:
             try:
                 res = bench_one(env, n_frames, limit, batch, steps, repeats)
@@ -133,22 +156,34 @@ def table(rows: list[dict], header: str) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--envs", default=DEFAULT_ENVS, help="comma-separated envs_mjx names")
+    p.add_argument("--envs", default=DEFAULT_ENVS,
+                   help="comma-separated envs_mjx names ('' for the yardstick alone)")
     p.add_argument("--batch-sizes", default="1,16,128,1024,4096,16384")
     p.add_argument("--steps", type=int, default=100, help="control steps per timed call")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--override", action="append", default=[], help="config key=value")
     p.add_argument("--no-yardstick", action="store_true", help="skip Brax's MJX ant")
+    p.add_argument("--ant-solver", type=parse_solver, default=None, metavar="I/L",
+                   help="the yardstick's Newton and line-search iterations (Brax's: 1/4)")
     p.add_argument("--out", default=None, help="also append the table to this file")
     a = p.parse_args()
     overrides = dict(parse_override(o) for o in a.override)
-    names = ([] if a.no_yardstick else [YARDSTICK]) + a.envs.split(",")  # a cut run keeps it
+    tasks = [name for name in a.envs.split(",") if name]
+    if a.no_yardstick and a.ant_solver is not None:
+        p.error("--ant-solver sets the yardstick's solver; --no-yardstick leaves it out")
+    if not tasks and a.no_yardstick:
+        p.error("nothing to bench: no --envs and --no-yardstick")
+    unknown = sorted(set(tasks) - set(envs_mjx.REGISTRY))
+    if unknown:  # before the yardstick's compile, not after it
+        p.error(f"unknown envs {unknown}; valid names: {sorted(envs_mjx.REGISTRY)}")
+    names = ([] if a.no_yardstick else [YARDSTICK]) + tasks  # a cut run keeps it
     batches = [int(b) for b in a.batch_sizes.split(",")]
-    rows = run(names, batches, a.steps, a.repeats, overrides)
+    rows = run(names, batches, a.steps, a.repeats, overrides, a.ant_solver)
     device = jax.devices()[0]
     header = (
         f"{datetime.date.today()}, {device.platform} ({device.device_kind}), jax {jax.__version__}, "
         f"{a.steps} control steps per call, overrides {overrides or 'none'}"
+        + (f", the ant's solver {a.ant_solver[0]}/{a.ant_solver[1]}" if a.ant_solver else "")
         + (f", XLA_FLAGS {os.environ['XLA_FLAGS']}" if os.environ.get("XLA_FLAGS") else "")
     )
     text = table(rows, header)

@@ -12,26 +12,39 @@
 #      setting's 5 x 256): RK4, Euler at 20 substeps (which matches RK4's flips,
 #      envs_mjx/README.md; its "physics steps/s" counts 20 a control step), Euler as the
 #      envs step;
+#      PHYSICS_ROWS picks among "integrator=rk4 substeps=20 euler";
 #   5. the yardstick: Brax's plain MJX ant beside the three tasks at YARDSTICK_BATCH
 #      envs (default 8,192), the "within 2x of plain ant" ratio (the ant first, so a cut
-#      step still printed it).
-# All five steps' timeouts add up to more than a device call's 10 minutes. Steps 1 and 3
-# are measured (docs/benchmarks.md, "AntFall's epoch on the fixed physics"), so the next
-# call is `T1=1 T3=1` (at most about 10 minutes, the sum of the others' timeouts; with
-# `T5=1` too, about 7).
+#      step still printed it), then the ant alone at the tasks' default solver, 10 / 10
+#      (Brax runs it at 1 / 4): the ratio at one solver is the contacts' share.
+#      ANT_SOLVERS picks among "brax" and I/L settings, e.g. "brax 10/10 4/8".
+# All five steps' timeouts add up to more than a device call's 10 minutes. Steps 1 to 3,
+# step 4's Euler rows and step 5's first pass are measured (docs/benchmarks.md, "AntFall's
+# epoch on the fixed physics", "Checkpoint writes and reads", "The yardstick on the
+# fixed physics"), so the next call is RK4's row with its same-call baseline, then the
+# yardstick again with the ant at the tasks' solver: at most 9 minutes, the sum of
+# their timeouts (about 6 as measured):
 #
-#   T1=1 T3=1 bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"])
+#   T1=1 T2=1 T3=1 PHYSICS_ROWS="integrator=rk4 euler" ANT_SOLVERS="brax 10/10" \
+#     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"])
 #   MEMBERS=1 RK4_MEMBERS=1 NUM_ENVS=4 SEEDS="[0]" PHYSICS_BATCH=4 YARDSTICK_BATCH=4 \
 #     bash experiments/gpu_planning_probe.sh    # CPU smoke run
 #
-# Each step has its own timeout (T1 ... T5 seconds, T4 for each of its three rows); the
-# tables go to $OUT.
+# Each step has its own timeout (T1 ... T5 seconds; T4 for each of step 4's rows, by
+# default 160 for RK4's and 80 for the others; T5 for each pass of step 5, by default 200
+# beside the tasks and 100 for the ant alone); the tables go to $OUT.
 set -u
 out=${OUT:-/tmp}
 members=${MEMBERS:-15}
 rk4_members=${RK4_MEMBERS:-5}
 num_envs=${NUM_ENVS:-256}
 seeds=${SEEDS:-[0,1,2,3,4]}
+for row in ${PHYSICS_ROWS:-}; do  # a typo fails here, not after minutes of compiles
+  [[ $row == euler || $row == *=* ]] || { echo "PHYSICS_ROWS: '$row' is neither euler nor key=value" >&2; exit 2; }
+done
+for solver in ${ANT_SOLVERS:-}; do
+  [[ $solver == brax || $solver =~ ^[1-9][0-9]*/[1-9][0-9]*$ ]] || { echo "ANT_SOLVERS: '$solver' is neither brax nor I/L, e.g. 10/10" >&2; exit 2; }
+done
 source "$(dirname "${BASH_SOURCE[0]}")/device_setup.sh"  # the wheels, py, unbuffered output
 command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name --format=csv,noheader
 date -u
@@ -49,12 +62,26 @@ timeout "${T3:-240}" $py experiments/bench_train.py "${reduced[@]}" --members "$
   --set 'env_overrides={integrator: rk4, ls_iterations: 4}' --out "$out/antfall_rk4_ls4.md" \
   2>&1 | grep -E "^antfall|physics|Error"
 physics_batch=${PHYSICS_BATCH:-1280}
-for overrides in "integrator=rk4" "substeps=20" ""; do
-  echo "== 4. AntFall physics, $physics_batch envs, ${overrides:-euler as the envs step}"
-  antfall_physics "${T4:-80}" "$physics_batch" ${overrides:+--override $overrides} \
+for row in ${PHYSICS_ROWS:-integrator=rk4 substeps=20 euler}; do
+  overrides=${row#euler}
+  # RK4 compiled for 58 s at 3,840 envs; 80 s cut its row at 1,280 (2026-12-24)
+  limit=${T4:-$([ "$row" = integrator=rk4 ] && echo 160 || echo 80)}
+  echo "== 4. AntFall physics, $physics_batch envs, ${overrides:-euler as the envs step} (at most $limit s)"
+  antfall_physics "$limit" "$physics_batch" ${overrides:+--override $overrides} \
     --out "$out/physics_$physics_batch.md" | grep -E "^\| antfall|Error"
 done
-echo "== 5. yardstick, ${YARDSTICK_BATCH:-8192} envs"
-timeout "${T5:-200}" $py experiments/bench_envs.py --batch-sizes "${YARDSTICK_BATCH:-8192}" \
-  --steps 20 --repeats 2 --out "$out/yardstick.md" 2>&1 | grep -E "physics steps/s$|^\| a|Error"
+yardstick_batch=${YARDSTICK_BATCH:-8192}
+for solver in ${ANT_SOLVERS:-brax 10/10}; do
+  # brax: the ant as Brax builds it (Newton 1 / line search 4), beside the three tasks at
+  # their defaults (10 / 10); I/L: the ant alone at that solver, the contacts' share
+  if [ "$solver" = brax ]; then
+    limit=${T5:-200}; args=()
+    echo "== 5. yardstick, $yardstick_batch envs, the ant's own solver beside the tasks (at most $limit s)"
+  else
+    limit=${T5:-100}; args=(--envs "" --ant-solver "$solver")
+    echo "== 5. yardstick, $yardstick_batch envs, the ant alone at solver $solver (at most $limit s)"
+  fi
+  timeout "$limit" $py experiments/bench_envs.py --batch-sizes "$yardstick_batch" "${args[@]}" \
+    --steps 20 --repeats 2 --out "$out/yardstick.md" 2>&1 | grep -E "physics steps/s$|^\| a|Error"
+done
 date -u

@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import sys
 
+import pytest
+
 from experiments import bench_envs
 
 
 def test_out_collects_each_calls_table_with_its_settings(tmp_path, monkeypatch):
     """Two calls with one ``--out`` leave both tables, each under a header naming its
     overrides and XLA_FLAGS; the timing itself is stubbed (``run``), not what is tested."""
-    def fake_run(names, batches, steps, repeats, overrides):
+    def fake_run(names, batches, steps, repeats, overrides, ant_solver=None):
         rate = 100.0 * (1 + len(overrides))
         return [{"env": names[0], "batch": batches[0], "oom": False, "control": rate,
                  "physics": 5 * rate, "call_s": 0.5, "compile_s": 1.0}]
@@ -41,7 +43,7 @@ def test_the_yardstick_runs_first_so_a_cut_run_has_printed_it(monkeypatch):
     ratio's denominator, is printed even when the tasks after it are cut off."""
     seen = []
 
-    def fake_run(names, batches, steps, repeats, overrides):
+    def fake_run(names, batches, steps, repeats, overrides, ant_solver=None):
         seen.append(names)
         return [{"env": name, "batch": batches[0], "oom": False, "control": 1.0,
                  "physics": 5.0, "call_s": 0.5, "compile_s": 1.0} for name in names]
@@ -52,3 +54,44 @@ def test_the_yardstick_runs_first_so_a_cut_run_has_printed_it(monkeypatch):
     monkeypatch.setattr(sys, "argv", ["bench_envs", "--envs", "antfall", "--no-yardstick"])
     bench_envs.main()
     assert seen == [[bench_envs.YARDSTICK, "antmaze", "antfall"], ["antfall"]]
+
+
+def test_ant_solver_gives_the_yardstick_the_tasks_solver_and_only_it():
+    """``--ant-solver I/L`` replaces Brax's 1 Newton iteration and 4 line-search steps
+    in the ant's model; a task built beside it keeps its own solver caps."""
+    ant, _, _ = bench_envs.make_env(bench_envs.YARDSTICK, {})
+    assert (int(ant.sys.opt.iterations), int(ant.sys.opt.ls_iterations)) == (1, 4)
+    ant, _, _ = bench_envs.make_env(bench_envs.YARDSTICK, {}, ant_solver=(10, 10))
+    assert (int(ant.sys.opt.iterations), int(ant.sys.opt.ls_iterations)) == (10, 10)
+    task, _, _ = bench_envs.make_env("antmaze", {"ls_iterations": 4}, ant_solver=(7, 7))
+    assert (task.mj_model.opt.iterations, task.mj_model.opt.ls_iterations) == (10, 4)
+
+
+def test_the_header_names_the_ants_solver_and_bad_input_is_refused(monkeypatch, capsys):
+    """The yardstick alone (``--envs ""``) at another solver says so in its header; a
+    malformed solver, a solver for a yardstick left out, an unknown env or nothing to
+    bench stop before anything is built or compiled."""
+    calls = []
+
+    def fake_run(names, batches, steps, repeats, overrides, ant_solver=None):
+        calls.append((names, ant_solver))
+        return [{"env": names[0], "batch": batches[0], "oom": False, "control": 1.0,
+                 "physics": 5.0, "call_s": 0.5, "compile_s": 1.0}]
+
+    monkeypatch.setattr(bench_envs, "run", fake_run)
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    monkeypatch.setattr(sys, "argv", ["bench_envs", "--envs", "", "--ant-solver", "10/10",
+                                      "--batch-sizes", "8"])
+    bench_envs.main()
+    assert calls == [([bench_envs.YARDSTICK], (10, 10))]
+    assert "overrides none, the ant's solver 10/10" in capsys.readouterr().out
+    for argv, message in ((["--ant-solver", "10"], "ITERATIONS/LS_ITERATIONS"),
+                          (["--ant-solver", "0/4"], "must be positive"),
+                          (["--no-yardstick", "--ant-solver", "10/10"], "--no-yardstick leaves it out"),
+                          (["--envs", "antmaze,antmase"], "unknown envs ['antmase']"),
+                          (["--envs", "", "--no-yardstick"], "nothing to bench")):
+        monkeypatch.setattr(sys, "argv", ["bench_envs", *argv])
+        with pytest.raises(SystemExit):
+            bench_envs.main()
+        assert message in capsys.readouterr().err
+    assert len(calls) == 1

@@ -322,19 +322,23 @@ def test_gpu_planning_probe_reaches_each_bench_with_its_settings(tmp_path):
     """``experiments/gpu_planning_probe.sh``, the call for what planning lacks: the two
     AntFall epochs reach bench_train.py with their members and physics, the checkpoint
     step bench_checkpoint.py with its seeds, the three physics rows bench_envs.py at
-    the 5 x 256 envs of one algorithm's members with their overrides, and the yardstick
-    bench_envs.py with Brax's ant at its own batch; the benches' other lines are left
-    out. A fake python echoes each command as a line each step's filter keeps."""
+    the 5 x 256 envs of one algorithm's members with their overrides (RK4's with the
+    longer timeout its compile needs), and the yardstick bench_envs.py twice at its own
+    batch: Brax's ant beside the tasks, then the ant alone at the tasks' solver; the
+    benches' other lines are left out. A fake python echoes each command as a line each
+    step's filter keeps."""
     fake = 'echo "| antfall | $* |"; echo "antfall $* physics steps/s"; echo "noise"\n'
     blocks = {label: " ".join(rows) for label, rows in run_probe(
         tmp_path, fake, "gpu_planning_probe.sh").items()}
     physics = "4. AntFall physics, 1280 envs, "
+    brax = "5. yardstick, 8192 envs, the ant's own solver beside the tasks (at most 200 s)"
+    alone = "5. yardstick, 8192 envs, the ant alone at solver 10/10 (at most 100 s)"
     assert sorted(blocks) == sorted([
         "1. AntFall epoch, 15 members, line search 4",
         "2. checkpoint writes and reads, AntMaze, seeds [0,1,2,3,4] of each algorithm",
         "3. AntFall epoch, 5 members, RK4, line search 4",
-        physics + "integrator=rk4", physics + "substeps=20", physics + "euler as the envs step",
-        "5. yardstick, 8192 envs"])
+        physics + "integrator=rk4 (at most 160 s)", physics + "substeps=20 (at most 80 s)",
+        physics + "euler as the envs step (at most 80 s)", brax, alone])
     assert not any("noise" in v for v in blocks.values())
     epoch = blocks["1. AntFall epoch, 15 members, line search 4"]
     assert "bench_train.py --envs antfall --num-envs 256 --worker-utd 0.1" in epoch
@@ -343,13 +347,35 @@ def test_gpu_planning_probe_reaches_each_bench_with_its_settings(tmp_path):
     assert "--members 5 --set env_overrides={integrator: rk4, ls_iterations: 4}" in rk4_epoch
     assert "bench_checkpoint.py --env antmaze" in blocks[
         "2. checkpoint writes and reads, AntMaze, seeds [0,1,2,3,4] of each algorithm"]
-    rows = {k[len(physics):]: v for k, v in blocks.items() if k.startswith(physics)}
+    rows = {k[len(physics):k.index(" (at most")]: v for k, v in blocks.items() if k.startswith(physics)}
     for overrides, row in rows.items():
         assert row.startswith("| antfall | experiments/bench_envs.py --envs antfall --batch-sizes 1280 ")
         assert "--no-yardstick" in row and row.endswith(f"--out {tmp_path}/physics_1280.md |")
         assert row.count("--override") == (overrides != "euler as the envs step")
     assert "--override integrator=rk4 " in rows["integrator=rk4"]
     assert "--override substeps=20 " in rows["substeps=20"]
-    yardstick = blocks["5. yardstick, 8192 envs"]
-    assert "bench_envs.py --batch-sizes 8192 --steps 20" in yardstick
-    assert "--no-yardstick" not in yardstick and "--envs" not in yardstick
+    assert "bench_envs.py --batch-sizes 8192 --steps 20" in blocks[brax]
+    assert "--no-yardstick" not in blocks[brax] and "--envs" not in blocks[brax]
+    assert "bench_envs.py --batch-sizes 8192 --envs  --ant-solver 10/10 --steps 20" in blocks[alone]
+    assert all(f"--out {tmp_path}/yardstick.md |" in b for b in (blocks[brax], blocks[alone]))
+
+
+def test_gpu_planning_probe_runs_the_rows_asked_for_and_refuses_a_typo(tmp_path):
+    """PHYSICS_ROWS and ANT_SOLVERS pick step 4's rows and step 5's passes (the next
+    call: RK4 with its same-call baseline, the ant at two solvers); a value that is
+    neither a row nor a solver stops the probe before anything runs."""
+    fake = 'echo "| antfall | $* |"; echo "antfall $* physics steps/s"\n'
+    blocks = run_probe(tmp_path, fake, "gpu_planning_probe.sh", T1="1", T2="1", T3="1",
+                       PHYSICS_ROWS="integrator=rk4 euler", ANT_SOLVERS="4/8")
+    assert [k for k in blocks if k.startswith(("4.", "5."))] == [
+        "4. AntFall physics, 1280 envs, integrator=rk4 (at most 160 s)",
+        "4. AntFall physics, 1280 envs, euler as the envs step (at most 80 s)",
+        "5. yardstick, 8192 envs, the ant alone at solver 4/8 (at most 100 s)"]
+    assert "--ant-solver 4/8 " in " ".join(blocks["5. yardstick, 8192 envs, the ant alone at solver 4/8 (at most 100 s)"])
+    for name, value in (("PHYSICS_ROWS", "rk4"), ("ANT_SOLVERS", "10")):
+        proc = subprocess.run(["bash", str(REPO / "experiments" / "gpu_planning_probe.sh")],
+                              cwd=REPO, env={**os.environ, "OUT": str(tmp_path), "WHEELS": "none",
+                                             "PY": "false", name: value},
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2 and f"{name}: '{value}'" in proc.stderr
+        assert proc.stdout == ""
