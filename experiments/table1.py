@@ -7,6 +7,7 @@
     python experiments/table1.py runs/antmaze-fast-fixed --curve [--last 3]
     python experiments/table1.py runs/antmaze-fast-fixed runs/antmaze-beta5 --curve --common --last 99
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
+    python experiments/table1.py runs/antmaze-beta5 runs/antmaze-beta5-s5 --merge --paired --last 99
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
@@ -23,7 +24,9 @@ latter. ``--curve`` adds each run's any-step success at every evaluation (and th
 share of ants ending on their backs), closing with each algorithm's mean over seeds of
 each seed's mean over the last ``--last`` evaluations; ``--common`` keeps only the env
 steps every given run evaluated, to compare runs evaluated at different intervals, and
-with ``--merge`` a task's runs give one curve of their pooled members.
+with ``--merge`` a task's runs give one curve of their pooled members. ``--paired``
+adds each pair of algorithms' seed-by-seed difference (a seed's members start from the
+same networks and keys), at the last evaluation and over the last ``--last``.
 """
 
 from __future__ import annotations
@@ -55,6 +58,9 @@ def main(argv: list[str] | None = None) -> str:
                         help="evaluations per seed averaged by --curve (default 3)")
     parser.add_argument("--common", action="store_true",
                         help="--curve only at env steps every given run evaluated")
+    parser.add_argument("--paired", action="store_true",
+                        help="also each pair of algorithms' seed-by-seed difference, at "
+                             "the last evaluation and over each seed's last --last")
     parser.add_argument("--merge", action="store_true",
                         help="one row per task from runs that split its population by "
                              "algorithm or seed (same config, physics and last evaluated "
@@ -74,6 +80,8 @@ def main(argv: list[str] | None = None) -> str:
             text += f"\nDispersion by posture:\n\n{tables.postures(args.runs)}"
         if args.curve:
             text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common, args.merge)}"
+        if args.paired:
+            text += f"\nSeed-paired differences:\n\n{tables.paired(args.runs, args.last, args.common, args.merge)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

@@ -77,6 +77,12 @@ def algorithm_of(label: str) -> str:
     return m.group(1) if m else label
 
 
+def seed_of(label: str) -> int | None:
+    """``s3-beta5-s7`` -> 7: the seed of the label's trailing ``-s<seed>``, or None."""
+    m = re.fullmatch(r".*-s(\d+)", label)
+    return int(m.group(1)) if m else None
+
+
 def read_config(run_dir: str | Path) -> dict:
     """The run's ``config.json`` record (``config``, ``hypers``, ``labels``)."""
     path = Path(run_dir) / "config.json"

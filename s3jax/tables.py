@@ -41,6 +41,7 @@ from s3jax.figures import (
     read_config,
     read_eval_record,
     read_metrics,
+    seed_of,
 )
 
 # SPEC 5: the S3 paper's Table 1, success at 5M env steps, mean and SEM over 5 seeds.
@@ -181,22 +182,12 @@ def _shared_steps(rows_by_run: Iterable[list[dict]]) -> set[int]:
     return shared
 
 
-def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
-          merge: bool = False) -> str:
-    """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
-    algorithm's seeds) with the share of evaluation ants ending on their backs where the
-    run records it (``eval/flipped_final``, mean over seeds), then each algorithm's mean
-    ± SEM over seeds of each seed's mean over the run's last ``last`` evaluations, a
-    steadier summary of where a noisy curve ends than its last point.
-
-    ``common`` keeps only the evaluations at env steps every given run evaluated, so that
-    runs evaluated at different intervals summarise the same points of training (with a
-    ``last`` past their number, each seed's mean over the whole curve). ``merge`` makes
-    one curve per task of runs that split one population by algorithm or seed (refused
-    as :func:`merge_evaluations` refuses), at the env steps all of them evaluated."""
-    if last < 1:
-        raise ValueError(f"last must be >= 1, got {last}")
-    run_dirs = [Path(d) for d in run_dirs]
+def _evaluation_groups(run_dirs: list[Path], common: bool, merge: bool
+                       ) -> list[tuple[str, str, list[dict], list[int]]]:
+    """(env, name, evaluation rows, their env steps) per curve: each run alone, or with
+    ``merge`` each task's runs together (refused as :func:`merge_evaluations` refuses),
+    at the env steps all of a group's runs evaluated; with ``common`` only at those
+    every given run evaluated."""
     evaluated = {}
     for run_dir in run_dirs:
         evaluated[run_dir] = [r for r in read_metrics(run_dir)
@@ -216,18 +207,47 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
         groups = list(by_env.values())
     else:
         groups = [[d] for d in run_dirs]
-    blocks = []
+    out = []
     for group in groups:
         shared = _shared_steps(evaluated[d] for d in group)
         rows = [r for d in group for r in evaluated[d] if int(r["env_steps"]) in shared]
-        env, name = envs[group[0]], " + ".join(d.name for d in group)
+        out.append((envs[group[0]], " + ".join(d.name for d in group), rows, sorted(shared)))
+    return out
+
+
+def _seed_means(rows: list[dict], steps: list[int]) -> dict[str, dict[str, float]]:
+    """{algorithm: {member label: its mean any-step success over ``steps``}}."""
+    per_seed: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if int(r["env_steps"]) in steps:
+            per_seed[algorithm_of(r["label"])][r["label"]].append(r["eval/success_any"])
+    return {a: {label: float(np.mean(v)) for label, v in members.items()}
+            for a, members in per_seed.items()}
+
+
+def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
+          merge: bool = False) -> str:
+    """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
+    algorithm's seeds) with the share of evaluation ants ending on their backs where the
+    run records it (``eval/flipped_final``, mean over seeds), then each algorithm's mean
+    ± SEM over seeds of each seed's mean over the run's last ``last`` evaluations, a
+    steadier summary of where a noisy curve ends than its last point.
+
+    ``common`` keeps only the evaluations at env steps every given run evaluated, so that
+    runs evaluated at different intervals summarise the same points of training (with a
+    ``last`` past their number, each seed's mean over the whole curve). ``merge`` makes
+    one curve per task of runs that split one population by algorithm or seed (refused
+    as :func:`merge_evaluations` refuses), at the env steps all of them evaluated."""
+    if last < 1:
+        raise ValueError(f"last must be >= 1, got {last}")
+    blocks = []
+    for env, name, rows, steps in _evaluation_groups([Path(d) for d in run_dirs], common, merge):
         algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
         flips = any(math.isfinite(r.get("eval/flipped_final", math.nan)) for r in rows)
         head = ["Task", "run", "env steps / member", *(NAMES.get(a, a) for a in algos)]
         if flips:
             head.append(f"on their backs ({' / '.join(NAMES.get(a, a) for a in algos)})")
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-        steps = sorted(shared)
         for step in steps:
             at = [r for r in rows if int(r["env_steps"]) == step]
             cells = [_cell(*mean_sem([r["eval/success_any"] for r in at
@@ -239,12 +259,8 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
             lines.append("| " + " | ".join([TASKS.get(env, env), name, _steps(step),
                                             *cells]) + " |")
         tail = steps[-last:]
-        per_seed: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-        for r in rows:
-            if int(r["env_steps"]) in tail:
-                per_seed[algorithm_of(r["label"])][r["label"]].append(r["eval/success_any"])
-        means = [_cell(*mean_sem([float(np.mean(v)) for v in per_seed[a].values()])[:2])
-                 for a in algos]
+        seed_means = _seed_means(rows, tail)
+        means = [_cell(*mean_sem(list(seed_means.get(a, {}).values()))[:2]) for a in algos]
         span = f"{_steps(tail[0])}-{_steps(tail[-1])}"
         lines.append("| " + " | ".join([
             TASKS.get(env, env), name,
@@ -252,6 +268,49 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
             *([""] if flips else [])]) + " |")
         blocks.append("\n".join(lines) + "\n")
     return "\n".join(blocks)
+
+
+def paired(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
+           merge: bool = False) -> str:
+    """Markdown: for each pair of algorithms (a, b) of each curve (grouped as
+    :func:`curve` groups them), the seed-paired difference a - b in any-step success at
+    the last evaluation and in each seed's mean over the last ``last`` evaluations: mean
+    ± SEM over the seeds both arms ran, and on how many seeds a is above, level with and
+    below b. A seed's members of two algorithms start from the same networks and keys
+    (their coefficients are all that differ), so a paired difference removes the
+    seed's share of the spread, which a difference of the arms' means keeps."""
+    if last < 1:
+        raise ValueError(f"last must be >= 1, got {last}")
+    head = ["Task", "run", "a - b", "seeds", "at the last evaluation", "seeds a above / level / below",
+            "mean of the last evaluations per seed", "seeds a above / level / below"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for env, name, rows, steps in _evaluation_groups([Path(d) for d in run_dirs], common, merge):
+        algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
+        tail = steps[-last:]
+        at_last, over_tail = _seed_means(rows, steps[-1:]), _seed_means(rows, tail)
+        for i, a in enumerate(algos):
+            for b in algos[i + 1:]:
+                seeds = sorted(set(map(seed_of, at_last[a])) & set(map(seed_of, at_last[b])) - {None})
+                if not seeds:
+                    continue
+                cells = []
+                for means in (at_last, over_tail):
+                    by_seed = {algo: {seed_of(label): v for label, v in means[algo].items()}
+                               for algo in (a, b)}
+                    diff = [by_seed[a][s] - by_seed[b][s] for s in seeds]
+                    counts = (sum(d > 0 for d in diff), sum(d == 0 for d in diff),
+                              sum(d < 0 for d in diff))
+                    cells += [f"{_signed(*mean_sem(diff)[:2])}", " / ".join(map(str, counts))]
+                cells[2] += f" ({len(tail)}: {_steps(tail[0])}-{_steps(tail[-1])})"
+                lines.append("| " + " | ".join([
+                    TASKS.get(env, env), name, f"{NAMES.get(a, a)} - {NAMES.get(b, b)}",
+                    ", ".join(map(str, seeds)), f"{cells[0]} ({_steps(steps[-1])})", cells[1],
+                    cells[2], cells[3]]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _signed(mean: float, sem: float) -> str:
+    return f"{mean:+.3f} ± {sem:.3f}"
 
 
 def epoch_timing(run_dir: str | Path) -> dict[str, float]:

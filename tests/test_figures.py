@@ -500,6 +500,39 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
         tables.curve([run], last=0)
 
 
+def test_paired_differences_are_taken_seed_by_seed(run_dir, tmp_path):
+    """``tables.paired``: S3 - HRAC seed by seed, at the last evaluation and over each
+    seed's last evaluations, with how many seeds S3 is above, level with and below; the
+    same from a run split by seed and merged; a pair with no seed in common has no row."""
+    from s3jax import tables
+
+    success = {"s3-s0": (0.9, 0.2, 0.4), "s3-s1": (0.9, 0.4, 1.0),
+               "hrac-s0": (0.9, 0.5, 0.5), "hrac-s1": (0.9, 0.1, 0.7)}
+    chosen = {(epoch, label): (v[epoch], v[epoch]) for label, v in success.items()
+              for epoch in range(EPOCHS)}
+    run = _rewrite_success(run_dir, tmp_path / "antmaze-paired", chosen, env="antmaze")
+    steps = {int(r["epoch"]): int(float(r["env_steps"])) for r in _csv_rows(run)}
+    lines = tables.paired([run], last=2).splitlines()
+    assert len(lines) == 3
+    row = _cells(lines[2])
+    # by hand: at the last evaluation -0.1 and +0.3; over epochs 1-2, 0.3 - 0.5 and 0.7 - 0.4
+    assert row[:4] == ["AntMaze", "antmaze-paired", "S3 - HRAC", "0, 1"]
+    assert row[4:] == [f"+0.100 ± 0.200 ({tables._steps(steps[2])})", "1 / 0 / 1",
+                       f"+0.050 ± 0.250 (2: {tables._steps(steps[1])}-{tables._steps(steps[2])})",
+                       "1 / 0 / 1"]
+    level = _rewrite_success(run, tmp_path / "level", {(2, "s3-s0"): (0.5, 0.5)})
+    assert _cells(tables.paired([level], last=2).splitlines()[2])[5] == "1 / 1 / 0"
+    seed0 = _sub_run(run, tmp_path / "seed0", "*", seeds=(0,))
+    seed1 = _sub_run(run, tmp_path / "seed1", "*", seeds=(1,))
+    merged = _cells(tables.paired([seed0, seed1], last=2, merge=True).splitlines()[2])
+    assert merged[1] == "seed0 + seed1" and merged[2:] == row[2:]
+    s3_0 = _sub_run(run, tmp_path / "s3_0", "s3", seeds=(0,))
+    hrac_1 = _sub_run(run, tmp_path / "hrac_1", "hrac", seeds=(1,))
+    assert len(tables.paired([s3_0, hrac_1], merge=True).splitlines()) == 2
+    with pytest.raises(ValueError, match="last must be >= 1"):
+        tables.paired([run], last=0)
+
+
 def _sub_run(src: Path, dst: Path, algo: str, drop_epoch: int | None = None,
              seeds: tuple[int, ...] | None = None) -> Path:
     """A copy of the run holding only ``algo``'s members (``"*"``: every algorithm's;
@@ -604,6 +637,9 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     with_curve = cli.main([str(run_dir), "--curve", "--last", "2"])
     assert cli.main([str(run_dir), "--curve", "--last", "2", "--common"]) == with_curve  # one run
     assert with_curve.startswith(text) and "mean of the last 2 evaluations" in with_curve
+    with_paired = cli.main([str(run_dir), "--paired", "--last", "2"])
+    assert with_paired.startswith(text) and "Seed-paired differences:" in with_paired
+    assert "| S3 - HRAC | 0, 1 |" in with_paired
     with pytest.raises(SystemExit):
         cli.main([str(run_dir), "--curve", "--last", "0"])
     assert "last must be >= 1" in capsys.readouterr().err

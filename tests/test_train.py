@@ -59,6 +59,19 @@ def test_epochs_after_the_first_do_not_retrace(population):
     np.testing.assert_array_equal(history[-1]["env_steps"], 3 * 50 * 8)
 
 
+def test_one_seed_starts_every_algorithm_alike(population):
+    """A seed's members of HIRO, HRAC and S3 start from the same networks, buffers and
+    key: their coefficients are all that differ, which is what lets a table pair them by
+    seed (``s3jax.tables.paired``)."""
+    trainer, hypers, _, _, _ = population
+    start = trainer.init_population(jnp.stack([jax.random.PRNGKey(0)] * 3), hypers)
+    for leaf in jax.tree.leaves(start):
+        leaf = np.asarray(leaf)
+        np.testing.assert_array_equal(leaf[1:], np.broadcast_to(leaf[0], leaf[1:].shape))
+    other = trainer.init_population(jnp.stack([jax.random.PRNGKey(1)] * 3), hypers)
+    assert _changed(start.agent, other.agent)
+
+
 def _changed(a, b) -> bool:
     return any(not np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b),
                                                          strict=True))
