@@ -290,27 +290,28 @@ def paired(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
         at_last, over_tail = _seed_means(rows, steps[-1:]), _seed_means(rows, tail)
         for i, a in enumerate(algos):
             for b in algos[i + 1:]:
-                seeds = sorted(set(map(seed_of, at_last[a])) & set(map(seed_of, at_last[b])) - {None})
+                seeds = sorted((set(map(seed_of, at_last[a])) & set(map(seed_of, at_last[b])))
+                               - {None})
                 if not seeds:
                     continue
-                cells = []
-                for means in (at_last, over_tail):
-                    by_seed = {algo: {seed_of(label): v for label, v in means[algo].items()}
-                               for algo in (a, b)}
-                    diff = [by_seed[a][s] - by_seed[b][s] for s in seeds]
-                    counts = (sum(d > 0 for d in diff), sum(d == 0 for d in diff),
-                              sum(d < 0 for d in diff))
-                    cells += [f"{_signed(*mean_sem(diff)[:2])}", " / ".join(map(str, counts))]
-                cells[2] += f" ({len(tail)}: {_steps(tail[0])}-{_steps(tail[-1])})"
+                at, at_counts = _paired_difference(at_last, a, b, seeds)
+                over, over_counts = _paired_difference(over_tail, a, b, seeds)
                 lines.append("| " + " | ".join([
                     TASKS.get(env, env), name, f"{NAMES.get(a, a)} - {NAMES.get(b, b)}",
-                    ", ".join(map(str, seeds)), f"{cells[0]} ({_steps(steps[-1])})", cells[1],
-                    cells[2], cells[3]]) + " |")
+                    ", ".join(map(str, seeds)), f"{at} ({_steps(steps[-1])})", at_counts,
+                    f"{over} ({len(tail)}: {_steps(tail[0])}-{_steps(tail[-1])})",
+                    over_counts]) + " |")
     return "\n".join(lines) + "\n"
 
 
-def _signed(mean: float, sem: float) -> str:
-    return f"{mean:+.3f} ± {sem:.3f}"
+def _paired_difference(means: dict[str, dict[str, float]], a: str, b: str,
+                       seeds: list[int]) -> tuple[str, str]:
+    """("mean ± SEM" of a - b over ``seeds``, "seeds above / level / below")."""
+    by_seed = {algo: {seed_of(label): v for label, v in means[algo].items()} for algo in (a, b)}
+    diff = [by_seed[a][s] - by_seed[b][s] for s in seeds]
+    mean, sem, _ = mean_sem(diff)
+    counts = (sum(d > 0 for d in diff), sum(d == 0 for d in diff), sum(d < 0 for d in diff))
+    return f"{mean:+.3f} ± {sem:.3f}", " / ".join(map(str, counts))
 
 
 def epoch_timing(run_dir: str | Path) -> dict[str, float]:
