@@ -71,16 +71,19 @@ def run_dirs_from_env(var: str = "S3JAX_RUN") -> list[Path]:
     return [Path(p.strip()) for p in value.split(",") if p.strip()]
 
 
+MEMBER_LABEL = re.compile(r"(.*)-s(\d+)")  # a member's label: <algorithm>-s<seed>
+
+
 def algorithm_of(label: str) -> str:
     """``s3-s0`` -> ``s3``: the label without its trailing ``-s<seed>``."""
-    m = re.fullmatch(r"(.*)-s\d+", label)
+    m = MEMBER_LABEL.fullmatch(label)
     return m.group(1) if m else label
 
 
 def seed_of(label: str) -> int | None:
     """``s3-beta5-s7`` -> 7: the seed of the label's trailing ``-s<seed>``, or None."""
-    m = re.fullmatch(r".*-s(\d+)", label)
-    return int(m.group(1)) if m else None
+    m = MEMBER_LABEL.fullmatch(label)
+    return int(m.group(2)) if m else None
 
 
 def read_config(run_dir: str | Path) -> dict:
