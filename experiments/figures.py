@@ -11,7 +11,8 @@
   to choose), at its saved checkpoints (``--epochs`` to choose), or, for a run whose
   checkpoints stayed on another machine, at the evaluations saved in ``<run>/eval``.
 * ``fig6_subgoal_trajectories_<task>.png`` per task: the first member of each algorithm
-  over all runs of that task.
+  over all runs of that task, or the members ``--fig6-members`` names of each run (e.g.
+  ``--fig6-members s3-s3 hrac-s3 hiro-s3`` for the seed whose HRAC succeeds).
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ def main(argv: list[str] | None = None) -> list[Path]:
     parser.add_argument("--epochs", type=int, nargs="*", default=None,
                         help="Fig. 5 checkpoint epochs; default: the saved ones")
     parser.add_argument("--n", type=int, default=50, help="Fig. 6 evaluation runs per panel")
+    parser.add_argument("--fig6-members", nargs="+", default=None, metavar="MEMBER",
+                        help="Fig. 6 panels: these members (labels or indices) of every "
+                             "run; default: each algorithm's first member")
     parser.add_argument("--seed", type=int, default=0, help="evaluation key")
     parser.add_argument("--dpi", type=int, default=130)
     parser.add_argument("--horizon-metric", nargs="*", default=[],
@@ -50,6 +54,13 @@ def main(argv: list[str] | None = None) -> list[Path]:
     member = args.member
     if member is not None and member.isdigit():
         member = int(member)
+    fig6_members = [int(m) if m.isdigit() else m for m in args.fig6_members or []]
+    for run in args.runs:  # a typo fails here, not after the other figures
+        for m in fig6_members:
+            try:
+                figures.member_index(run, m)
+            except ValueError as e:
+                parser.error(f"--fig6-members: {e}")
     args.out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
@@ -83,6 +94,8 @@ def main(argv: list[str] | None = None) -> list[Path]:
     for env, runs in sorted(by_env.items()):
         runs = [r for r in runs if figures.checkpoint_epochs(r) or figures.eval_record_epochs(r)]
         if runs:
+            if fig6_members:
+                runs = [(r, m) for r in runs for m in fig6_members]
             save(figures.subgoal_trajectories(runs, n=args.n, key=args.seed),
                  f"fig6_subgoal_trajectories_{env}.png")
     print(f"{len(written)} figures in {time.time() - t0:.0f}s", flush=True)

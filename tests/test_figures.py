@@ -337,6 +337,31 @@ def test_cli_writes_pngs(background):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_cli_draws_the_fig6_members_it_is_given(run_dir, tmp_path, monkeypatch, capsys):
+    sys.path.insert(0, str(ROOT / "experiments"))
+    try:
+        import figures as cli
+    finally:
+        sys.path.pop(0)
+    drawn = []
+    real = figures.subgoal_trajectories
+
+    def spy(*args, **kwargs):
+        fig = real(*args, **kwargs)
+        drawn.append([d["label"] for d in fig.s3jax_data])
+        return fig
+
+    monkeypatch.setattr(cli.figures, "subgoal_trajectories", spy)
+    with pytest.raises(SystemExit):  # refused before any figure is drawn
+        cli.main([str(run_dir), "--out", str(tmp_path / "bad"), "--fig6-members", "hiro-s1"])
+    assert "--fig6-members: member 'hiro-s1' not in" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists() and drawn == []
+    written = cli.main([str(run_dir), "--out", str(tmp_path), "--n", "3", "--dpi", "40",
+                        "--fig6-members", "hrac-s1", "1"])
+    assert drawn == [["s3-s1", "hrac-s1"]]  # index 1 is s3-s1; S3 drawn first
+    assert tmp_path / "fig6_subgoal_trajectories_pointmaze.png" in written
+
+
 def test_notebooks_are_generated_and_clean():
     """Committed notebooks = the generator's output: outputs empty, no drift."""
     sys.path.insert(0, str(ROOT / "experiments" / "notebooks"))
