@@ -18,14 +18,13 @@
 #      step still printed it), then the ant alone at the tasks' default solver, 10 / 10
 #      (Brax runs it at 1 / 4): the ratio at one solver is the contacts' share.
 #      ANT_SOLVERS picks among "brax" and I/L settings, e.g. "brax 10/10 4/8".
-# All five steps' timeouts add up to more than a device call's 10 minutes. Steps 1 to 3,
-# step 4's Euler rows and step 5's first pass are measured (docs/benchmarks.md, "AntFall's
-# epoch on the fixed physics", "Checkpoint writes and reads", "The yardstick on the
-# fixed physics"), so the next call is RK4's row with its same-call baseline, then the
-# yardstick again with the ant at the tasks' solver: at most 9 minutes, the sum of
-# their timeouts (about 6 as measured):
+# All five steps' timeouts add up to more than a device call's 10 minutes. Steps 1 to 4
+# and step 5's first pass are measured (docs/benchmarks.md, "AntFall's epoch on the
+# fixed physics", "Checkpoint writes and reads", "AntFall's physics at 1,280 envs",
+# "The yardstick on the fixed physics"), so the next call is the yardstick again with
+# the ant at the tasks' solver: at most 5 minutes, the sum of its passes' timeouts:
 #
-#   T1=1 T2=1 T3=1 PHYSICS_ROWS="integrator=rk4 euler" ANT_SOLVERS="brax 10/10" \
+#   T1=1 T2=1 T3=1 T4=1 ANT_SOLVERS="brax 10/10" \
 #     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"])
 #   MEMBERS=1 RK4_MEMBERS=1 NUM_ENVS=4 SEEDS="[0]" PHYSICS_BATCH=4 YARDSTICK_BATCH=4 \
 #     bash experiments/gpu_planning_probe.sh    # CPU smoke run
