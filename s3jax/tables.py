@@ -387,9 +387,12 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
     first turn, and the share of first turns within ``BLOCK_NEAR`` of a block's start
     (None where the maze has no block); and the share of all episodes whose torso was at
     some step inside a block's starting cell, which it can only enter once the block
-    has been pushed out of it (None where the maze has no block)."""
+    has been pushed out of it (None where the maze has no block); and the share of all
+    episodes that ended down in a chasm, the torso's last xy inside a chasm cell and
+    below the platforms' top (None where the maze has no chasm, NaN where the record
+    keeps no height)."""
     import envs_mjx  # here, not at the top: the tables need MJX only for this
-    from envs_mjx.layouts import S
+    from envs_mjx.layouts import CHASM, S
 
     run = read_config(run_dir)
     env = envs_mjx.make(run["config"]["env"], **dict(recorded_env_overrides(run)))
@@ -414,6 +417,12 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
                if layout else np.zeros((0, 2)))
     entered = (np.all(np.abs(pos[..., None, :2] - centres) < S / 2, -1).any((-1, -2))
                if len(centres) else None)  # [members, episodes]
+    chasms = np.array([layout.cell_centre(*c) for c in layout.cells_of(CHASM)]).reshape(-1, 2) \
+        if layout else np.zeros((0, 2))
+    in_chasm = None
+    if len(chasms):
+        in_chasm = (np.all(np.abs(final[..., None, :2] - chasms) < S / 2, -1).any(-1)
+                    & (final[..., 2] < layout.height_offset)) if gd >= 3 else math.nan
     flipped = None  # records from before the torso's up axis was kept
     if "upright" in record:
         down = np.asarray(record["upright"]) < 0  # [members, episodes, T]
@@ -437,6 +446,8 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
             "flipped": (float(np.mean(flipped[m][st])) if flipped is not None and st.any()
                         else math.nan),
             "entered_block_cell": None if entered is None else float(np.mean(entered[m])),
+            "ended_in_chasm": (in_chasm if in_chasm is None or np.isscalar(in_chasm)
+                               else float(np.mean(in_chasm[m]))),
         }
         if flipped is not None:
             tm = turned[m]
@@ -477,7 +488,7 @@ def failures(run_dirs: Iterable[str | Path]) -> str:
             "stopped at step (median)", "travel before (median)",
             "last subgoal towards the goal", "on its back",
             "episodes that turn over", "first turn: step (median)", "first turn by the block",
-            "entered the block's starting cell"]
+            "entered the block's starting cell", "ended in the chasm"]
 
     def cells(f: dict) -> list[str]:
         share = f["stalled"] / f["failed"] if f["failed"] else math.nan
@@ -492,6 +503,7 @@ def failures(run_dirs: Iterable[str | Path]) -> str:
              else _percent(f["turn_by_block"]) if f["turned"] else ""),
             ("no block" if f["entered_block_cell"] is None
              else _percent(f["entered_block_cell"])),
+            "no chasm" if f["ended_in_chasm"] is None else _percent(f["ended_in_chasm"]),
         ]
 
     return _record_table(run_dirs, head, failure_modes, cells)

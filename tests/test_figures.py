@@ -707,13 +707,15 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     assert got["s3"] == {"episodes": 6, "failed": 4, "stalled": 2, "stall_step": 4.0,
                          "stall_travel": 1.0, "towards_goal": 1.0, "flipped": 0.5,
                          "turned": 1 / 6, "turn_step": 30.0, "turn_by_block": None,
-                         "entered_block_cell": None}
+                         "entered_block_cell": None, "ended_in_chasm": None}
     assert got["hrac"]["towards_goal"] == 0.0 and got["hrac"]["flipped"] == 0.0
     assert got["hrac"]["turned"] == 0.0 and np.isnan(got["hrac"]["turn_step"])
     rows = [_cells(line) for line in tables.failures([run]).splitlines()[2:]]
     assert [r[3:] for r in rows] == [
-        ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %", "0 %", "", "no block", "no block"],
-        ["s3", "4 / 6", "2 (50 %)", "4", "1.0", "100 %", "50 %", "17 %", "30", "no block", "no block"],
+        ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %", "0 %", "", "no block", "no block",
+         "no chasm"],
+        ["s3", "4 / 6", "2 (50 %)", "4", "1.0", "100 %", "50 %", "17 %", "30", "no block", "no block",
+         "no chasm"],
     ]
     # In AntPush (block at (0, 8), its cell |x| < 4, 4 < y < 12): a turn at (0, 5) is by
     # the block, one at (10, 10) not; (0, 5) lies in the block's cell, (10, 10) and the
@@ -730,10 +732,29 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     assert (s3["turned"], s3["turn_step"], s3["turn_by_block"]) == (2 / 6, 15.0, 0.5)
     assert s3["entered_block_cell"] == 1 / 6
     assert tables.failure_modes(pushed)["hrac"]["entered_block_cell"] == 0.0
-    assert _cells(tables.failures([pushed]).splitlines()[-1])[-4:] == ["33 %", "15", "50 %", "17 %"]
+    assert _cells(tables.failures([pushed]).splitlines()[-1])[-5:-1] == ["33 %", "15", "50 %", "17 %"]
+    # In AntFall (chasm cells x in (-4, 12), 12 < y < 20; platforms' top at z = 4): an ant
+    # that ends at (0, 16) low is down in the chasm; one at (8, 16) on top of the pushed-in
+    # block, or one at the start, is not. A record without heights cannot tell.
+    fall = _rewrite_success(run_dir, tmp_path / "fall", {}, env="antfall")
+    ends = np.zeros((4, 3, t, 3))
+    ends[..., 2] = 4.5
+    ends[0, 0, -1], ends[0, 1, -1] = (0.0, 16.0, 0.3), (8.0, 16.0, 4.5)
+    ends[2, 2, -5:] = (11.0, 19.0, 0.3)  # hrac-s0, in the east chasm cell at its end
+    (fall / "eval").mkdir()
+    np.savez(fall / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
+             positions=ends.astype(np.float16), subgoals=np.zeros((4, 3, t // c, 3)),
+             upright=turns)
+    got = tables.failure_modes(fall)
+    assert (got["s3"]["ended_in_chasm"], got["hrac"]["ended_in_chasm"]) == (1 / 6, 1 / 6)
+    assert got["s3"]["entered_block_cell"] == 0.0  # (8, 16) is the chasm's, not the block's
+    assert _cells(tables.failures([fall]).splitlines()[-1])[-1] == "17 %"
+    np.savez(fall / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
+             positions=ends[..., :2].astype(np.float16), subgoals=subgoals, upright=turns)
+    assert _cells(tables.failures([fall]).splitlines()[-1])[-1] == "not recorded"
     np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
              positions=positions.astype(np.float16), subgoals=subgoals)  # an older record
-    assert _cells(tables.failures([run]).splitlines()[2])[-2] == "not recorded"
+    assert _cells(tables.failures([run]).splitlines()[2])[-3] == "not recorded"
 
 
 def test_turn_context_sets_each_first_turn_beside_its_base_rate(run_dir, tmp_path):
