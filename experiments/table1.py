@@ -1,7 +1,7 @@
 """Print the paper's Table 1 and each row's provenance for run directories, as markdown.
 
     python experiments/table1.py runs/antmaze-table1 runs/antpush-table1 [--out table1.md]
-    python experiments/table1.py runs/antmaze-fast5m --failures
+    python experiments/table1.py runs/antmaze-fast5m --failures [--by-member]
     python experiments/table1.py runs/antmaze-shaping --turns
     python experiments/table1.py runs/antmaze-beta-scale --postures
     python experiments/table1.py runs/antmaze-fast-fixed --curve [--last 3]
@@ -20,7 +20,8 @@ algorithm per device session, or five more seeds of each arm run later.
 evaluation record fail; ``--turns`` where and under which subgoals its ants first
 turn over, beside the base rates; ``--postures`` the MDN's dispersion Psi for an ant
 upright and on its back, and what a plain penalty at the run's beta charges less for the
-latter. ``--curve`` adds each run's any-step success at every evaluation (and the
+latter. ``--by-member`` gives these three per member (seed) instead of per algorithm.
+``--curve`` adds each run's any-step success at every evaluation (and the
 share of ants ending on their backs), closing with each algorithm's mean over seeds of
 each seed's mean over the last ``--last`` evaluations; ``--common`` keeps only the env
 steps every given run evaluated, to compare runs evaluated at different intervals, and
@@ -51,6 +52,9 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--postures", action="store_true",
                         help="also S3's dispersion Psi for evaluation ants upright and on "
                              "their backs (Ant tasks)")
+    parser.add_argument("--by-member", action="store_true",
+                        help="--failures, --turns and --postures per member (seed) instead "
+                             "of per algorithm")
     parser.add_argument("--curve", action="store_true",
                         help="also any-step success at every evaluation, and the mean "
                              "over seeds of each seed's last --last evaluations")
@@ -66,6 +70,8 @@ def main(argv: list[str] | None = None) -> str:
                              "algorithm or seed (same config, physics and last evaluated "
                              "step)")
     args = parser.parse_args(argv)
+    if args.by_member and not (args.failures or args.turns or args.postures):
+        parser.error("--by-member splits --failures, --turns or --postures: give one of them")
     for run in args.runs:
         if not (run / "config.json").exists():
             parser.error(f"{run} is not a run directory (no config.json)")
@@ -73,11 +79,11 @@ def main(argv: list[str] | None = None) -> str:
         text = (f"{tables.table1(args.runs, merge=args.merge)}\nProvenance:\n\n"
                 f"{tables.provenance(args.runs)}")
         if args.failures:
-            text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs)}"
+            text += f"\nFailed evaluation episodes:\n\n{tables.failures(args.runs, args.by_member)}"
         if args.turns:
-            text += f"\nFirst turns over:\n\n{tables.turns(args.runs)}"
+            text += f"\nFirst turns over:\n\n{tables.turns(args.runs, args.by_member)}"
         if args.postures:
-            text += f"\nDispersion by posture:\n\n{tables.postures(args.runs)}"
+            text += f"\nDispersion by posture:\n\n{tables.postures(args.runs, args.by_member)}"
         if args.curve:
             text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common, args.merge)}"
         if args.paired:

@@ -377,8 +377,19 @@ BLOCK_NEAR = 6.0
 WALL_NEAR, FAR_SUBGOAL = 1.0, 6.0
 
 
-def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
-    """How the failed evaluation episodes of a run's evaluation record fail, per algorithm:
+def _groups(labels: list[str], by_member: bool) -> list[tuple[str, np.ndarray]]:
+    """``(name, mask over the record's members)``: one per algorithm (label less its
+    seed, sorted) or, ``by_member``, one per member in the record's order."""
+    if by_member:
+        return [(label, np.arange(len(labels)) == i) for i, label in enumerate(labels)]
+    return [(algo, np.array([algorithm_of(label) == algo for label in labels]))
+            for algo in sorted({algorithm_of(label) for label in labels})]
+
+
+def failure_modes(run_dir: str | Path, epoch: int | None = None,
+                  by_member: bool = False) -> dict[str, dict]:
+    """How the failed evaluation episodes of a run's evaluation record fail, per algorithm
+    (``by_member``: per member):
     how many stalled (moved < ``STALL_DISTANCE`` in the last ``STALL_STEPS`` steps), the
     median step after which they never moved again and their median travel from the
     start, the share whose last subgoal points towards the goal (within 60 degrees), and
@@ -434,8 +445,7 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None) -> dict[str, di
                     if len(centres) else None)
     out: dict[str, dict] = {}
     labels = [str(x) for x in record["labels"]]
-    for algo in sorted({algorithm_of(label) for label in labels}):
-        m = np.array([algorithm_of(label) == algo for label in labels])
+    for algo, m in _groups(labels, by_member):
         fail, st = ~success[m], stalled[m]
         out[algo] = {
             "episodes": int(success[m].size), "failed": int(fail.sum()),
@@ -464,26 +474,28 @@ def _percent(share: float) -> str:
 
 
 def _record_table(run_dirs: Iterable[str | Path], head: list[str],
-                  analyse: Callable[[str | Path, int], dict[str, dict]],
-                  cells: Callable[[dict], list[str]]) -> str:
-    """Markdown: per run and algorithm, ``cells`` of what ``analyse(run_dir, epoch)`` says
-    of the run's last evaluation record, after its task, run, epoch and algorithm."""
-    head = ["Task", "run", "epoch", "algorithm", *head]
+                  analyse: Callable[..., dict[str, dict]],
+                  cells: Callable[[dict], list[str]], by_member: bool = False) -> str:
+    """Markdown: per run and algorithm (``by_member``: member), ``cells`` of what
+    ``analyse(run_dir, epoch, by_member)`` says of the run's last evaluation record,
+    after its task, run, epoch and algorithm (member)."""
+    head = ["Task", "run", "epoch", "member" if by_member else "algorithm", *head]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run_dir in run_dirs:
         epochs = eval_record_epochs(run_dir)
         if not epochs:
             raise FileNotFoundError(f"no evaluation records under {run_dir}/eval")
         env = read_config(run_dir)["config"]["env"]
-        for algo, result in analyse(run_dir, epochs[-1]).items():
+        for algo, result in analyse(run_dir, epochs[-1], by_member).items():
             lines.append("| " + " | ".join([
                 TASKS.get(env, env), Path(run_dir).name, str(epochs[-1]), algo, *cells(result),
             ]) + " |")
     return "\n".join(lines) + "\n"
 
 
-def failures(run_dirs: Iterable[str | Path]) -> str:
-    """Markdown rows of :func:`failure_modes` at each run's last evaluation record."""
+def failures(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
+    """Markdown rows of :func:`failure_modes` at each run's last evaluation record, per
+    algorithm or (``by_member``) per member."""
     head = ["failed episodes", "of which stalled",
             "stopped at step (median)", "travel before (median)",
             "last subgoal towards the goal", "on its back",
@@ -506,12 +518,14 @@ def failures(run_dirs: Iterable[str | Path]) -> str:
             "no chasm" if f["ended_in_chasm"] is None else _percent(f["ended_in_chasm"]),
         ]
 
-    return _record_table(run_dirs, head, failure_modes, cells)
+    return _record_table(run_dirs, head, failure_modes, cells, by_member)
 
 
-def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
+def turn_context(run_dir: str | Path, epoch: int | None = None,
+                 by_member: bool = False) -> dict[str, dict]:
     """What the evaluation ants of a record were doing when they first turned over, per
-    algorithm, each beside its base rate, so that a cause shows as a ratio:
+    algorithm (``by_member``: per member), each beside its base rate, so that a cause
+    shows as a ratio:
 
     * ``turn_near_wall``: the share of first turns with the torso within ``WALL_NEAR`` of
       a wall cell, against ``upright_near_wall``, the share of all steps before any turn
@@ -550,8 +564,7 @@ def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dic
     def share(x: np.ndarray, where: np.ndarray) -> float:
         return float(np.mean(x[where])) if where.any() else math.nan
 
-    for algo in sorted({algorithm_of(label) for label in labels}):
-        m = np.array([algorithm_of(label) == algo for label in labels])
+    for algo, m in _groups(labels, by_member):
         tm, um, pm = turned[m], upright[m], begun_upright[m]
         out[algo] = {
             "episodes": int(tm.size), "turned": float(np.mean(tm)),
@@ -565,8 +578,9 @@ def turn_context(run_dir: str | Path, epoch: int | None = None) -> dict[str, dic
     return out
 
 
-def turns(run_dirs: Iterable[str | Path]) -> str:
-    """Markdown rows of :func:`turn_context` at each run's last evaluation record."""
+def turns(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
+    """Markdown rows of :func:`turn_context` at each run's last evaluation record, per
+    algorithm or (``by_member``) per member."""
     head = ["episodes that turn over",
             f"first turn within {WALL_NEAR:g} of a wall", f"upright steps within {WALL_NEAR:g}",
             f"periods with a subgoal beyond {FAR_SUBGOAL:g}", "turn in such a period",
@@ -577,12 +591,14 @@ def turns(run_dirs: Iterable[str | Path]) -> str:
                 *(_share(t[k], 1) for k in ("far_periods", "turn_if_far", "turn_if_near")),
                 _share(t["turns_far"], 0)]
 
-    return _record_table(run_dirs, head, turn_context, cells)
+    return _record_table(run_dirs, head, turn_context, cells, by_member)
 
 
-def posture_dispersion(run_dir: str | Path, epoch: int | None = None) -> dict[str, dict]:
+def posture_dispersion(run_dir: str | Path, epoch: int | None = None,
+                       by_member: bool = False) -> dict[str, dict]:
     """The MDN's predicted dispersion Psi under the evaluation ants' two postures, per
-    algorithm (label less its seed): whether S3's term charges an ant on its back less.
+    algorithm (label less its seed; ``by_member``: per member): whether S3's term
+    charges an ant on its back less.
 
     A period counts as on its back where the torso's up axis points down at its first
     step, when its subgoal is chosen. Psi is each member's own dispersion (its hyper's
@@ -616,8 +632,7 @@ def posture_dispersion(run_dir: str | Path, epoch: int | None = None) -> dict[st
         hypers[label]["dispersion"], record["pred_mean"][i].astype(np.float32),
         record["pred_cov"][i].astype(np.float32), subgoals[i])) for i, label in enumerate(labels)])
     out: dict[str, dict] = {}
-    for algo in sorted({algorithm_of(label) for label in labels}):
-        m = np.array([algorithm_of(label) == algo for label in labels])
+    for algo, m in _groups(labels, by_member):
         betas = {float(hypers[label]["beta"]) for label, k in zip(labels, m, strict=True) if k}
         beta = betas.pop() if len(betas) == 1 else None
         d, p = down[m], psi[m]
@@ -629,8 +644,9 @@ def posture_dispersion(run_dir: str | Path, epoch: int | None = None) -> dict[st
     return out
 
 
-def postures(run_dirs: Iterable[str | Path]) -> str:
-    """Markdown rows of :func:`posture_dispersion` at each run's last evaluation record."""
+def postures(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
+    """Markdown rows of :func:`posture_dispersion` at each run's last evaluation record, per
+    algorithm or (``by_member``) per member."""
     head = ["periods begun on its back", "Psi upright (mean)", "Psi on its back (mean)",
             "beta", "beta x (upright - on its back)"]
 
@@ -639,7 +655,7 @@ def postures(run_dirs: Iterable[str | Path]) -> str:
                 _num(t["psi_on_back"], ".3f"),
                 "mixed" if t["beta"] is None else f"{t['beta']:g}", _num(t["beta_gap"], ".3f")]
 
-    return _record_table(run_dirs, head, posture_dispersion, cells)
+    return _record_table(run_dirs, head, posture_dispersion, cells, by_member)
 
 
 def _share(share: float, decimals: int) -> str:

@@ -669,6 +669,9 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
         cli.main([str(run_dir), "--curve", "--last", "0"])
     assert "last must be >= 1" in capsys.readouterr().err
     with pytest.raises(SystemExit):
+        cli.main([str(run_dir), "--by-member"])  # nothing to split
+    assert "--by-member splits" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
         cli.main([str(run_dir), str(run_dir), "--merge"])  # S3 and HRAC in both
     assert "in both" in capsys.readouterr().err
     with pytest.raises(SystemExit):
@@ -710,6 +713,12 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
                          "entered_block_cell": None, "ended_in_chasm": None}
     assert got["hrac"]["towards_goal"] == 0.0 and got["hrac"]["flipped"] == 0.0
     assert got["hrac"]["turned"] == 0.0 and np.isnan(got["hrac"]["turn_step"])
+    per = tables.failure_modes(run, by_member=True)  # the same record split by seed
+    assert list(per) == LABELS
+    assert (per["s3-s0"]["flipped"], per["s3-s1"]["flipped"]) == (1.0, 0.0)
+    assert per["s3-s0"]["failed"] + per["s3-s1"]["failed"] == got["s3"]["failed"]
+    by_member = [_cells(line) for line in tables.failures([run], by_member=True).splitlines()]
+    assert by_member[0][3] == "member" and [r[3] for r in by_member[2:]] == LABELS
     rows = [_cells(line) for line in tables.failures([run]).splitlines()[2:]]
     assert [r[3:] for r in rows] == [
         ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %", "0 %", "", "no block", "no block",
@@ -784,6 +793,9 @@ def test_turn_context_sets_each_first_turn_beside_its_base_rate(run_dir, tmp_pat
     hrac = got["hrac"]
     assert (hrac["turned"], hrac["upright_near_wall"], hrac["far_periods"],
             hrac["turn_if_near"]) == (0.0, 0.0, 0.0, 0.0)
+    per = tables.turn_context(run, by_member=True)
+    assert list(per) == LABELS and per["s3-s1"]["episodes"] == 3
+    assert {**per["s3-s1"], "episodes": 6} == pytest.approx(got["s3"])  # both S3 seeds alike
     assert all(np.isnan(hrac[k]) for k in ("turn_near_wall", "turn_if_far", "turns_far"))
     rows = [_cells(line) for line in tables.turns([run]).splitlines()[2:]]
     assert [r[3:] for r in rows] == [
@@ -839,6 +851,9 @@ def test_posture_dispersion_is_each_members_psi_split_by_the_ants_posture(run_di
     s3 = tables.posture_dispersion(run)["s3"]
     assert s3["psi_upright"] == pytest.approx((2 * np.log(0.1) + 0.2) / 2, rel=1e-5)
     assert s3["psi_on_back"] == pytest.approx((2 * np.log(0.01) + 0.02) / 2, rel=1e-5)
+    per = tables.posture_dispersion(run, by_member=True)  # each seed its own Psi
+    assert per["s3-s0"]["psi_upright"] == pytest.approx(2 * np.log(0.1), rel=1e-5)
+    assert per["s3-s1"]["psi_upright"] == pytest.approx(0.2, rel=1e-5)
     config["hypers"][0]["dispersion"] = "cvar"
     (run / "config.json").write_text(json.dumps(config))
     with pytest.raises(ValueError, match="components"):
