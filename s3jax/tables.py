@@ -377,6 +377,18 @@ BLOCK_NEAR = 6.0
 WALL_NEAR, FAR_SUBGOAL = 1.0, 6.0
 
 
+def _centres(layout, cells: list[tuple[int, int]]) -> np.ndarray:
+    """``[len(cells), 2]``: the world xy of grid cells' centres."""
+    return np.array([layout.cell_centre(*c) for c in cells]).reshape(-1, 2)
+
+
+def _inside(xy: np.ndarray, layout, cells: list[tuple[int, int]]) -> np.ndarray:
+    """``xy.shape[:-1]``: whether each point lies inside any of the grid cells."""
+    from envs_mjx.layouts import S
+
+    return np.all(np.abs(xy[..., None, :] - _centres(layout, cells)) < S / 2, -1).any(-1)
+
+
 def _groups(labels: list[str], by_member: bool) -> list[tuple[str, np.ndarray]]:
     """``(name, mask over the record's members)``: one per algorithm (label less its
     seed, sorted) or, ``by_member``, one per member in the record's order."""
@@ -403,7 +415,7 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None,
     below the platforms' top (None where the maze has no chasm, NaN where the record
     keeps no height)."""
     import envs_mjx  # here, not at the top: the tables need MJX only for this
-    from envs_mjx.layouts import CHASM, S
+    from envs_mjx.layouts import CHASM
 
     run = read_config(run_dir)
     env = envs_mjx.make(run["config"]["env"], **dict(recorded_env_overrides(run)))
@@ -424,15 +436,14 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None,
     cos = np.sum(subgoal * to_goal, -1) / np.maximum(
         np.linalg.norm(subgoal, axis=-1) * np.linalg.norm(to_goal, axis=-1), 1e-9)
     layout = getattr(env, "layout", None)
-    centres = (np.array([layout.cell_centre(*b.cell) for b in layout.blocks]).reshape(-1, 2)
-               if layout else np.zeros((0, 2)))
-    entered = (np.all(np.abs(pos[..., None, :2] - centres) < S / 2, -1).any((-1, -2))
-               if len(centres) else None)  # [members, episodes]
-    chasms = np.array([layout.cell_centre(*c) for c in layout.cells_of(CHASM)]).reshape(-1, 2) \
-        if layout else np.zeros((0, 2))
+    blocks = [b.cell for b in layout.blocks] if layout else []
+    chasms = layout.cells_of(CHASM) if layout else []
+    centres = _centres(layout, blocks)
+    entered = (_inside(pos[..., :2], layout, blocks).any(-1)
+               if blocks else None)  # [members, episodes]
     in_chasm = None
-    if len(chasms):
-        in_chasm = (np.all(np.abs(final[..., None, :2] - chasms) < S / 2, -1).any(-1)
+    if chasms:
+        in_chasm = (_inside(final[..., :2], layout, chasms)
                     & (final[..., 2] < layout.height_offset)) if gd >= 3 else math.nan
     flipped = None  # records from before the torso's up axis was kept
     if "upright" in record:
@@ -544,7 +555,7 @@ def turn_context(run_dir: str | Path, epoch: int | None = None,
         raise ValueError(f"{run_dir}: turn_context needs an Ant task's record with the "
                          "torso's up axis ('upright')")
     pos = record["positions"].astype(np.float64)[..., :2]  # [members, episodes, T, 2]
-    walls = np.array([layout.cell_centre(*cell) for cell in layout.cells_of(WALL)])
+    walls = _centres(layout, layout.cells_of(WALL))
     gap = np.maximum(np.abs(pos[..., None, :] - walls) - S / 2, 0.0)
     wall_distance = np.linalg.norm(gap, axis=-1).min(-1)  # [members, episodes, T]
     down = np.asarray(record["upright"]) < 0
