@@ -18,13 +18,13 @@
 #      step still printed it), then the ant alone at the tasks' default solver, 10 / 10
 #      (Brax runs it at 1 / 4): the ratio at one solver is the contacts' share.
 #      ANT_SOLVERS picks among "brax" and I/L settings, e.g. "brax 10/10 4/8".
-# All five steps' timeouts add up to more than a device call's 10 minutes. Steps 1 to 4
-# and step 5's first pass are measured (docs/benchmarks.md, "AntFall's epoch on the
-# fixed physics", "Checkpoint writes and reads", "AntFall's physics at 1,280 envs",
-# "The yardstick on the fixed physics"), so the next call is the yardstick again with
-# the ant at the tasks' solver: at most 5 minutes, the sum of its passes' timeouts:
+# All five steps' timeouts add up to more than a device call's 10 minutes. All five are
+# measured at their default sizes (docs/benchmarks.md, "AntFall's epoch on the fixed
+# physics", "Checkpoint writes and reads", "AntFall's physics at 1,280 envs", "The
+# yardstick on the fixed physics", both of its solvers at 8,192 envs on 2026-12-24), so
+# the next call is the yardstick at two more batch sizes, at most 500 s:
 #
-#   T1=1 T2=1 T3=1 T4=1 ANT_SOLVERS="brax 10/10" \
+#   T1=1 T2=1 T3=1 T4=1 T5=250 YARDSTICK_BATCH=1024,16384 \
 #     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"])
 #   MEMBERS=1 RK4_MEMBERS=1 NUM_ENVS=4 SEEDS="[0]" PHYSICS_BATCH=4 YARDSTICK_BATCH=4 \
 #     bash experiments/gpu_planning_probe.sh    # CPU smoke run
