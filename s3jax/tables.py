@@ -413,7 +413,8 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None,
     has been pushed out of it (None where the maze has no block); and the share of all
     episodes that ended down in a chasm, the torso's last xy inside a chasm cell and
     below the platforms' top (None where the maze has no chasm, NaN where the record
-    keeps no height)."""
+    keeps no height); and the failed episodes' closest approach to the goal at any step,
+    the median and the least of them (how far short an obstacle stops them)."""
     import envs_mjx  # here, not at the top: the tables need MJX only for this
     from envs_mjx.layouts import CHASM
 
@@ -431,6 +432,7 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None,
     far = np.linalg.norm(pos - final[:, :, None], axis=-1) > STALL_DISTANCE
     last_move = np.where(far.any(-1), t - np.argmax(far[..., ::-1], axis=-1), 0)
     travel = np.linalg.norm(final - pos[:, :, 0], axis=-1)
+    closest = np.linalg.norm(pos - goal, axis=-1).min(-1)  # [members, episodes]
     subgoal = record["subgoals"][:, :, -1, :gd].astype(np.float64)  # the last period's
     to_goal = goal - final
     cos = np.sum(subgoal * to_goal, -1) / np.maximum(
@@ -469,6 +471,8 @@ def failure_modes(run_dir: str | Path, epoch: int | None = None,
             "entered_block_cell": None if entered is None else float(np.mean(entered[m])),
             "ended_in_chasm": (in_chasm if in_chasm is None or np.isscalar(in_chasm)
                                else float(np.mean(in_chasm[m]))),
+            "closest_median": float(np.median(closest[m][fail])) if fail.any() else math.nan,
+            "closest_min": float(closest[m][fail].min()) if fail.any() else math.nan,
         }
         if flipped is not None:
             tm = turned[m]
@@ -511,7 +515,8 @@ def failures(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
             "stopped at step (median)", "travel before (median)",
             "last subgoal towards the goal", "on its back",
             "episodes that turn over", "first turn: step (median)", "first turn by the block",
-            "entered the block's starting cell", "ended in the chasm"]
+            "entered the block's starting cell", "ended in the chasm",
+            "failed: closest to the goal (median; least)"]
 
     def cells(f: dict) -> list[str]:
         share = f["stalled"] / f["failed"] if f["failed"] else math.nan
@@ -527,6 +532,8 @@ def failures(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
             ("no block" if f["entered_block_cell"] is None
              else _percent(f["entered_block_cell"])),
             "no chasm" if f["ended_in_chasm"] is None else _percent(f["ended_in_chasm"]),
+            (f"{_num(f['closest_median'], '.1f')}; {_num(f['closest_min'], '.1f')}"
+             if f["failed"] else ""),
         ]
 
     return _record_table(run_dirs, head, failure_modes, cells, by_member)

@@ -710,7 +710,11 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     assert got["s3"] == {"episodes": 6, "failed": 4, "stalled": 2, "stall_step": 4.0,
                          "stall_travel": 1.0, "towards_goal": 1.0, "flipped": 0.5,
                          "turned": 1 / 6, "turn_step": 30.0, "turn_by_block": None,
-                         "entered_block_cell": None, "ended_in_chasm": None}
+                         "entered_block_cell": None, "ended_in_chasm": None,
+                         # closest approach of the stopped (from (1, 0)) and wandering
+                         # (from the start (0, 0)) agents to the goal (3, 3)
+                         "closest_median": pytest.approx((13 ** 0.5 + 18 ** 0.5) / 2),
+                         "closest_min": pytest.approx(13 ** 0.5)}
     assert got["hrac"]["towards_goal"] == 0.0 and got["hrac"]["flipped"] == 0.0
     assert got["hrac"]["turned"] == 0.0 and np.isnan(got["hrac"]["turn_step"])
     per = tables.failure_modes(run, by_member=True)  # the same record split by seed
@@ -722,9 +726,9 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     rows = [_cells(line) for line in tables.failures([run]).splitlines()[2:]]
     assert [r[3:] for r in rows] == [
         ["hrac", "4 / 6", "2 (50 %)", "4", "1.0", "0 %", "0 %", "0 %", "", "no block", "no block",
-         "no chasm"],
+         "no chasm", "3.9; 3.6"],
         ["s3", "4 / 6", "2 (50 %)", "4", "1.0", "100 %", "50 %", "17 %", "30", "no block", "no block",
-         "no chasm"],
+         "no chasm", "3.9; 3.6"],
     ]
     # In AntPush (block at (0, 8), its cell |x| < 4, 4 < y < 12): a turn at (0, 5) is by
     # the block, one at (10, 10) not; (0, 5) lies in the block's cell, (10, 10) and the
@@ -741,7 +745,9 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     assert (s3["turned"], s3["turn_step"], s3["turn_by_block"]) == (2 / 6, 15.0, 0.5)
     assert s3["entered_block_cell"] == 1 / 6
     assert tables.failure_modes(pushed)["hrac"]["entered_block_cell"] == 0.0
-    assert _cells(tables.failures([pushed]).splitlines()[-1])[-5:-1] == ["33 %", "15", "50 %", "17 %"]
+    assert s3["closest_min"] == pytest.approx(181 ** 0.5)  # (10, 10) from the goal (0, 19)
+    assert _cells(tables.failures([pushed]).splitlines()[-1])[-6:] == [
+        "33 %", "15", "50 %", "17 %", "no chasm", "19.0; 13.5"]
     # In AntFall (chasm cells x in (-4, 12), 12 < y < 20; platforms' top at z = 4): an ant
     # that ends at (0, 16) low is down in the chasm; one at (8, 16) on top of the pushed-in
     # block, or one at the start, is not. A record without heights cannot tell.
@@ -757,13 +763,13 @@ def test_failure_modes_count_stalled_ants_and_where_they_were_sent(run_dir, tmp_
     got = tables.failure_modes(fall)
     assert (got["s3"]["ended_in_chasm"], got["hrac"]["ended_in_chasm"]) == (1 / 6, 1 / 6)
     assert got["s3"]["entered_block_cell"] == 0.0  # (8, 16) is the chasm's, not the block's
-    assert _cells(tables.failures([fall]).splitlines()[-1])[-1] == "17 %"
+    assert _cells(tables.failures([fall]).splitlines()[-1])[-2] == "17 %"
     np.savez(fall / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
              positions=ends[..., :2].astype(np.float16), subgoals=subgoals, upright=turns)
-    assert _cells(tables.failures([fall]).splitlines()[-1])[-1] == "not recorded"
+    assert _cells(tables.failures([fall]).splitlines()[-1])[-2] == "not recorded"
     np.savez(run / "eval" / "epoch_000002.npz", labels=np.asarray(LABELS),
              positions=positions.astype(np.float16), subgoals=subgoals)  # an older record
-    assert _cells(tables.failures([run]).splitlines()[2])[-3] == "not recorded"
+    assert _cells(tables.failures([run]).splitlines()[2])[-4] == "not recorded"
 
 
 def test_turn_context_sets_each_first_turn_beside_its_base_rate(run_dir, tmp_path):
