@@ -25,7 +25,8 @@
 # that has a checkpoint here and starts the others afresh (a run directory without one,
 # left by a call that died before saving, is moved aside to runs/<run>.unsaved-<time>),
 # so one command can be issued call after call, and a call that lands on a fresh
-# machine (the last one taken back) starts over instead of failing.
+# machine (the last one taken back) starts over instead of failing. A run stopped short
+# prints the budget its next call needs to finish it (summary.json's to_finish).
 #
 # Run from the repository root on the device (the run tool, carry [".whl"]): it installs
 # the wheels of ../shared/tools/gpu-wheels.sh from .whl/ when present. Each task is one
@@ -108,7 +109,9 @@ for job in $tasks; do
   fi
   if [ -f "runs/$run/summary.json" ]; then
     $py -c "
-import json, sys; d = json.load(open('runs/$run/summary.json')); d.pop('final_eval', None); print(d)"
+import json, sys; d = json.load(open('runs/$run/summary.json')); d.pop('final_eval', None); print(d)
+f = d.get('to_finish')
+if f: print(f\"$run: {f['epochs']} epochs left: resume with a budget of about {f['budget_s']} s (the call's timeout about 60 s more)\")"
   else
     echo "$run: no summary.json, the run did not finish a call"; status=1
   fi

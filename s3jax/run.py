@@ -253,8 +253,19 @@ def run_population(
     if ckpt:
         ckpt.close()
     if run_dir is not None:
+        left = range(epoch + 1, num_epochs)
+        to_finish = None if stopped == "completed" else {
+            "epochs": len(left),
+            "budget_s": round(clock.budget_to_finish(
+                time.time() - clock.start, len(left),
+                sum((e + 1) % config.eval_every == 0 or e == num_epochs - 1 for e in left),
+                sum((e + 1) % checkpoint_every == 0 or e == num_epochs - 1 for e in left)))}
         write_summary(run_dir, trainer, labels, history, clock, stopped, epoch, start_epoch,
-                      refilled_buffers=bool(refill))
+                      refilled_buffers=bool(refill), to_finish=to_finish)
+        if to_finish and not quiet:
+            print(f"stopped ({stopped}) after epoch {epoch}: {to_finish['epochs']} epochs "
+                  f"left; resuming them needs a time budget of about {to_finish['budget_s']} s "
+                  "(this call's start and compile included)", flush=True)
     return RunResult(trainer=trainer, state=state, history=history, run_dir=run_dir)
 
 
@@ -352,6 +363,20 @@ class _Clock:
         save = self._typical(self.saves) or self.save_prior_s
         return elapsed + epoch + evaluation + 2 * save > self.budget_s
 
+    def budget_to_finish(self, wall_s: float, epochs_left: int, evals_left: int,
+                         saves_left: int) -> float:
+        """The ``time_budget_s`` a resumed call needs to train the ``epochs_left`` with
+        their ``evals_left`` evaluations and ``saves_left`` saves: this call's time outside
+        epochs, evaluations and saves (start, restore, compile: a cold compile's here
+        overstates a call that loads it from the persistent cache, the safe side), the
+        work at this call's medians, and one save more, the margin :meth:`must_stop`
+        keeps before the last epoch."""
+        epoch = self._typical(self.epochs)
+        evaluation = self._typical(self.evals) if self.evals else epoch
+        save = self._typical(self.saves) or self.save_prior_s
+        overhead = wall_s - sum(self.epochs) - sum(self.evals) - sum(self.saves)
+        return overhead + epochs_left * epoch + evals_left * evaluation + (saves_left + 1) * save
+
 
 # Checkpoint write speed on the device's disk: 20.7 s for the 15-member AntMaze state
 # with its replay buffers, 5.97 GiB written twice (latest and best, both with buffers
@@ -399,8 +424,10 @@ def _previous_calls(summary: dict) -> list[dict]:
 
 def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict],
                   clock: _Clock, stopped: str, last_epoch: int, start_epoch: int,
-                  refilled_buffers: bool = False) -> dict:
-    """``summary.json``: where and why the run stopped, timings, device, final evaluation.
+                  refilled_buffers: bool = False, to_finish: dict | None = None) -> dict:
+    """``summary.json``: where and why the run stopped, timings, device, final evaluation;
+    for a run stopped short, ``to_finish``: the epochs left and the time budget a resumed
+    call needs for them (:meth:`_Clock.budget_to_finish`).
 
     The top-level timings describe this call only. ``calls`` lists every call of the run
     (carried over from the summary a resumed run found), so a row trained over several
@@ -420,6 +447,7 @@ def write_summary(run_dir: Path, trainer, labels: list[str], history: list[dict]
         "matmul_precision": str(jax.config.jax_default_matmul_precision),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "stopped": stopped,
+        "to_finish": to_finish,
         "epochs_run": len(clock.epochs),
         "first_epoch": start_epoch,
         "last_epoch": last_epoch,

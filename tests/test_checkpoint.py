@@ -179,8 +179,8 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path, cap
                                  total_env_steps=CONFIG.total_env_steps + STEPS // 2)
     run_dir = tmp_path / "run"
     cut = train(run_dir, config=config, checkpoint_every=10, time_budget_s=1e-3, quiet=False)
-    assert f"training {EPOCHS} epochs, {EPOCHS * STEPS:,} env steps per member" in (
-        capsys.readouterr().out)
+    out = capsys.readouterr().out
+    assert f"training {EPOCHS} epochs, {EPOCHS * STEPS:,} env steps per member" in out
     assert len(cut.history) == 1 and "eval/success_any" in cut.history[0]
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["planned_env_steps_per_member"] == EPOCHS * STEPS
@@ -188,6 +188,9 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path, cap
     assert (summary["last_epoch"], summary["env_steps_per_member"]) == (0, STEPS)
     assert set(summary["final_eval"]["eval/success_any"]) == set(LABELS)
     assert summary["checkpoint_saves"] == 1 and summary["median_save_s"] > 0
+    assert summary["to_finish"]["epochs"] == EPOCHS - 1 and summary["to_finish"]["budget_s"] > 0
+    assert (f"{EPOCHS - 1} epochs left; resuming them needs a time budget of about "
+            f"{summary['to_finish']['budget_s']} s") in out
     ckpt = RunCheckpointer(run_dir)
     assert ckpt.latest_epoch() == 0
     ckpt.close()
@@ -196,6 +199,7 @@ def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path, cap
     assert_same_state(helper.flat_leaves(resumed.state), full.state)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert (summary["stopped"], summary["last_epoch"]) == ("completed", EPOCHS - 1)
+    assert summary["to_finish"] is None
     # both calls are kept: a row trained over several device calls keeps its wall-clock
     calls = summary["calls"]
     assert [(c["stopped"], c["first_epoch"], c["last_epoch"]) for c in calls] == [
@@ -232,6 +236,25 @@ def test_time_budget_estimate_does_not_count_compile_as_epoch_time():
                    saves=[2.0])
     assert not clock.must_stop()  # 275 + 10 + 5 + 4 < 300
     assert not _Clock(None, start=0.0, epochs=[1e9]).must_stop()
+
+
+def test_budget_to_finish_is_the_calls_overhead_plus_the_work_left():
+    """The AntPush call of 2026-12-24 that stopped one epoch short (H200): 417.6 s of
+    wall, 18 epochs of 17.8 s, 5 evaluations of 5.3 s, one save of 9.8 s, so 60.9 s of
+    start, restore and compile. The epoch left, its evaluation and its save, with the
+    last epoch's margin of one save more: 60.9 + 17.8 + 5.3 + 2 x 9.8. (The call that
+    finished it ran 88.4 s: the estimate errs on the safe side.)"""
+    from s3jax.run import _Clock
+
+    clock = _Clock(440.0, epochs=[17.8] * 18, evals=[5.3] * 5, saves=[9.8])
+    assert clock.budget_to_finish(417.6, 1, 1, 1) == pytest.approx(60.9 + 17.8 + 5.3 + 19.6)
+    # nothing left but the overhead and the margin; more epochs add at the medians
+    assert clock.budget_to_finish(417.6, 0, 0, 0) == pytest.approx(60.9 + 9.8)
+    assert (clock.budget_to_finish(417.6, 10, 3, 1) - clock.budget_to_finish(417.6, 1, 1, 1)
+            == pytest.approx(9 * 17.8 + 2 * 5.3))
+    # before a save or evaluation is timed, the same priors as must_stop's
+    fresh = _Clock(100.0, epochs=[10.0], save_prior_s=7.0)
+    assert fresh.budget_to_finish(30.0, 2, 1, 1) == pytest.approx(20.0 + 2 * 10 + 10 + 2 * 7)
 
 
 def test_time_budget_counts_a_large_checkpoint_before_timing_one():

@@ -90,6 +90,7 @@ def test_gpu_rows_packs_each_run_for_the_trip_back(first_call):
     assert record["config"]["manager_period"] == 10  # from TASK@C
     assert record["config"]["manager_buffer_size"] == 120  # from MANAGER_STEPS
     assert "1,200/1,200 steps" in log
+    assert "epochs left" not in stdout  # a finished run needs no budget to finish
     assert (tmp_path / "runs" / run / "checkpoints").is_dir()  # saved, just not packed
 
     cached = sorted(p.name for p in (tmp_path / ".jax_cache").glob("jit_population_epoch-*"))
