@@ -626,13 +626,18 @@ def posture_dispersion(run_dir: str | Path, epoch: int | None = None,
     the mean Psi ``psi_upright`` and ``psi_on_back`` over each posture's periods,
     ``beta`` (None unless its members share one) and ``beta_gap`` = beta * (psi_upright
     - psi_on_back), what a plain penalty (``shaping="penalty"``) charges less per period
-    once the ant is on its back.
+    once the ant is on its back; and the size of the term itself along these episodes,
+    each member's shaped reward per period as its hypers make it from these Psi
+    (:func:`s3jax.coarse_dynamics.shaped_reward`, at its constant ``beta``, Phi = 0
+    before the first period): ``shaping_abs_mean`` and ``shaping_abs_p99``, the mean and
+    99th percentile of its absolute value. (Under PBRS the signed mean telescopes to
+    about (1 - gamma) beta Psi, which hides how large single periods' terms are.)
 
     Raises:
         ValueError: for a record without the up axis or the MDN's moments, or a member
             whose dispersion cannot be had from moments (``cvar``).
     """
-    from s3jax.coarse_dynamics import dispersion_of_moments
+    from s3jax.coarse_dynamics import SHAPINGS, dispersion_of_moments, potential, shaped_reward
 
     run = read_config(run_dir)
     record = read_eval_record(run_dir, epoch)
@@ -649,6 +654,15 @@ def posture_dispersion(run_dir: str | Path, epoch: int | None = None,
     psi = np.stack([np.asarray(dispersion_of_moments(
         hypers[label]["dispersion"], record["pred_mean"][i].astype(np.float32),
         record["pred_cov"][i].astype(np.float32), subgoals[i])) for i, label in enumerate(labels)])
+    shaping = []  # [members, episodes, periods]: each period's shaped term, r_ext left out
+    for i, label in enumerate(labels):
+        h = hypers[label]
+        phi = np.asarray(potential(float(h["beta"]), psi[i]))
+        prev = np.concatenate([np.zeros_like(phi[..., :1]), phi[..., :-1]], -1)
+        shaping.append(np.asarray(shaped_reward(
+            0.0, phi, prev, float(h["manager_discount"]), bool(h["shaping_gamma"]),
+            SHAPINGS.index(h["shaping"]))))
+    shaping = np.abs(np.stack(shaping))
     out: dict[str, dict] = {}
     for algo, m in _groups(labels, by_member):
         betas = {float(hypers[label]["beta"]) for label, k in zip(labels, m, strict=True) if k}
@@ -658,7 +672,9 @@ def posture_dispersion(run_dir: str | Path, epoch: int | None = None,
                     float(p[d].mean()) if d.any() else math.nan)
         out[algo] = {"periods": int(d.size), "on_back": float(d.mean()), "psi_upright": up,
                      "psi_on_back": back, "beta": beta,
-                     "beta_gap": math.nan if beta is None else beta * (up - back)}
+                     "beta_gap": math.nan if beta is None else beta * (up - back),
+                     "shaping_abs_mean": float(shaping[m].mean()),
+                     "shaping_abs_p99": float(np.percentile(shaping[m], 99))}
     return out
 
 
@@ -666,12 +682,14 @@ def postures(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
     """Markdown rows of :func:`posture_dispersion` at each run's last evaluation record, per
     algorithm or (``by_member``) per member."""
     head = ["periods begun on its back", "Psi upright (mean)", "Psi on its back (mean)",
-            "beta", "beta x (upright - on its back)"]
+            "beta", "beta x (upright - on its back)",
+            "S3's term per period, absolute (mean; 99th percentile)"]
 
     def cells(t: dict) -> list[str]:
         return [_share(t["on_back"], 0), _num(t["psi_upright"], ".3f"),
                 _num(t["psi_on_back"], ".3f"),
-                "mixed" if t["beta"] is None else f"{t['beta']:g}", _num(t["beta_gap"], ".3f")]
+                "mixed" if t["beta"] is None else f"{t['beta']:g}", _num(t["beta_gap"], ".3f"),
+                f"{t['shaping_abs_mean']:.4f}; {t['shaping_abs_p99']:.3f}"]
 
     return _record_table(run_dirs, head, posture_dispersion, cells, by_member)
 

@@ -841,17 +841,31 @@ def test_posture_dispersion_is_each_members_psi_split_by_the_ants_posture(run_di
         hyper["dispersion"] = "trace" if label.startswith("s3") else "miss_sq"
     (run / "config.json").write_text(json.dumps(config))
     got = tables.posture_dispersion(run)
-    beta = config["hypers"][0]["beta"]
+    s3_hyper = config["hypers"][config["labels"].index("s3-s0")]
+    beta, gamma = s3_hyper["beta"], s3_hyper["manager_discount"]
+    assert beta > 0 and s3_hyper["shaping"] == "pbrs" and s3_hyper["shaping_gamma"]
+    # PBRS per period, Phi = -beta Psi and 0 before the first: gamma Phi_m - Phi_{m-1}.
+    # Upright throughout: -0.2 beta gamma, then 0.2 beta (1 - gamma) nine times; turned
+    # over at period 4 (or 5): the period it turns pays beta (0.2 - 0.02 gamma), those
+    # after 0.02 beta (1 - gamma).
+    first, up, turn, down = 0.2 * beta * gamma, 0.2 * beta * (1 - gamma), \
+        beta * (0.2 - 0.02 * gamma), 0.02 * beta * (1 - gamma)
+    episodes = [[first] + [up] * 9, [first] + [up] * 3 + [turn] + [down] * 5,
+                [first] + [up] * 4 + [turn] + [down] * 4]
+    terms = np.array(episodes * 2)  # two S3 members
     assert got["s3"] == pytest.approx({
         "periods": 60, "on_back": 22 / 60, "psi_upright": 0.2, "psi_on_back": 0.02,
-        "beta": beta, "beta_gap": beta * 0.18})
+        "beta": beta, "beta_gap": beta * 0.18, "shaping_abs_mean": terms.mean(),
+        "shaping_abs_p99": np.percentile(terms, 99)}, rel=1e-5)
     hrac = got["hrac"]
     assert (hrac["on_back"], hrac["beta"]) == (0.0, 0.0)
     assert hrac["psi_upright"] == pytest.approx(1.2) and np.isnan(hrac["psi_on_back"])
+    assert hrac["shaping_abs_mean"] == hrac["shaping_abs_p99"] == 0.0  # beta 0: no term
     rows = [_cells(line) for line in tables.postures([run]).splitlines()[2:]]
-    assert [r[3:] for r in rows] == [["hrac", "0 %", "1.200", "", "0", ""],
+    assert [r[3:] for r in rows] == [["hrac", "0 %", "1.200", "", "0", "", "0.0000; 0.000"],
                                      ["s3", "37 %", "0.200", "0.020", f"{beta:g}",
-                                      f"{beta * 0.18:.3f}"]]
+                                      f"{beta * 0.18:.3f}",
+                                      f"{terms.mean():.4f}; {np.percentile(terms, 99):.3f}"]]
     config["hypers"][0]["dispersion"] = "logdet"  # s3-s0 alone: the S3 arm mixes two Psi
     (run / "config.json").write_text(json.dumps(config))
     s3 = tables.posture_dispersion(run)["s3"]
