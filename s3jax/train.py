@@ -395,6 +395,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 **learn_metrics,
                 "s3/dispersion": psi.mean(),
                 "s3/shaping": shaping.mean(),
+                # the signed mean telescopes under PBRS; the size of single periods' terms
+                "s3/shaping_abs": jnp.abs(shaping).mean(),
                 "manager/extrinsic": extrinsic.mean(),
                 "worker/reward": w_tr.reward.mean(),
                 "learning": learning.astype(jnp.float32),

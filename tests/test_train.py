@@ -156,6 +156,8 @@ def test_three_algorithms_differ_only_by_coefficients(population):
     _, _, state, history, _ = population
     shaping = np.asarray(history[-1]["s3/shaping"])
     assert shaping[0] == 0 and shaping[1] == 0 and shaping[2] != 0
+    size = np.asarray(history[-1]["s3/shaping_abs"])  # the mean of |term|, not of the term
+    assert size[0] == 0 and size[1] == 0 and size[2] > abs(shaping[2])
     w = np.asarray(jax.tree.leaves(state.agent.manager.critic_params)[0])
     assert not np.allclose(w[1], w[2])  # HRAC vs S3: rewards differ, so critics do
     assert np.all(np.asarray(history[-1]["health/params_finite"]) == 1)
