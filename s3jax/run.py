@@ -193,6 +193,13 @@ def run_population(
     def eval_keys(at_epoch: int) -> jax.Array:
         return evaluation_keys(seeds, at_epoch)
 
+    # The schedules (a call out of time also evaluates and saves its last epoch).
+    def evaluates(e: int) -> bool:
+        return (e + 1) % config.eval_every == 0 or e == num_epochs - 1
+
+    def saves(e: int) -> bool:
+        return (e + 1) % checkpoint_every == 0 or e == num_epochs - 1
+
     # Compile both programs before the first epoch, timed on their own: a jit call
     # reuses the executable, so every epoch's and evaluation's wall time below is run
     # time only (on GPU a scan's dispatch is not asynchronous, so dispatch and device
@@ -212,7 +219,7 @@ def run_population(
         clock.epochs.append(dt)
         steps_per_s = trainer.steps_per_epoch * len(seeds) / dt
         out_of_time = epoch < stop - 1 and clock.must_stop()
-        is_eval = (epoch + 1) % config.eval_every == 0 or epoch == num_epochs - 1 or out_of_time
+        is_eval = evaluates(epoch) or out_of_time
         if is_eval:
             t1 = time.time()
             ev, traj = trainer.evaluate_population(state, eval_keys(epoch), hyper)
@@ -238,8 +245,7 @@ def run_population(
         history.append({k: np.asarray(v) for k, v in metrics.items()})
         if logger:
             logger.log(epoch, metrics, steps_per_s)
-        if ckpt and ((epoch + 1) % checkpoint_every == 0 or epoch == num_epochs - 1
-                     or out_of_time):
+        if ckpt and (saves(epoch) or out_of_time):
             t1 = time.time()
             success = float(np.mean(metrics["eval/success_any"])) if is_eval else None
             ckpt.save(epoch, state, success,
@@ -258,8 +264,7 @@ def run_population(
             "epochs": len(left),
             "budget_s": round(clock.budget_to_finish(
                 time.time() - clock.start, len(left),
-                sum((e + 1) % config.eval_every == 0 or e == num_epochs - 1 for e in left),
-                sum((e + 1) % checkpoint_every == 0 or e == num_epochs - 1 for e in left)))}
+                sum(map(evaluates, left)), sum(map(saves, left))))}
         write_summary(run_dir, trainer, labels, history, clock, stopped, epoch, start_epoch,
                       refilled_buffers=bool(refill), to_finish=to_finish)
         if to_finish and not quiet:
