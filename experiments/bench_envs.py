@@ -4,7 +4,9 @@ For each env and batch size: compile time and steady-state control / physics ste
 second of `jit(vmap(lax.scan(env.step)))` over `--steps` control steps of random
 actions. A batch that runs out of memory ends that env's sweep. Prints a markdown
 table and appends it to --out, its header naming the settings (overrides and any
-XLA_FLAGS), so a probe's rows of several settings collect in one file.
+XLA_FLAGS), so a probe's rows of several settings collect in one file. Each row goes to
+--out as soon as it is measured, so a device call cut short still brings back the rows
+it reached (2026-12-24: a cut yardstick call returned nothing).
 
     python -m experiments.bench_envs --batch-sizes 1,16,128 --steps 20 --out bench.md
     python -m experiments.bench_envs --override iterations=1 --override frictionless_walls=true
@@ -24,6 +26,7 @@ import datetime
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import brax.envs
@@ -115,43 +118,51 @@ def is_oom(err: Exception) -> bool:
 
 
 def run(names: list[str], batches: list[int], steps: int, repeats: int, overrides: dict,
-        ant_solver: tuple[int, int] | None = None) -> list[dict]:
-    """Bench rows (one per env and batch); an env's sweep stops at its first OOM."""
+        ant_solver: tuple[int, int] | None = None,
+        on_row: Callable[[dict], None] | None = None) -> list[dict]:
+    """Bench rows (one per env and batch), each passed to ``on_row`` as soon as it is
+    measured; an env's sweep stops at its first OOM."""
     rows = []
     for name in names:
         env, n_frames, limit = make_env(name, overrides, ant_solver)
         for batch in batches:
             try:
                 res = bench_one(env, n_frames, limit, batch, steps, repeats)
+                row = {"env": name, "batch": batch, "oom": False, **res}
             except Exception as err:  # noqa: BLE001 - only OOM ends a sweep quietly
                 if not is_oom(err):
                     raise
-                rows.append({"env": name, "batch": batch, "oom": True})
+                row = {"env": name, "batch": batch, "oom": True}
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
+            if row["oom"]:
                 break
-            rows.append({"env": name, "batch": batch, "oom": False, **res})
             print(f"{name} batch {batch}: {res['physics']:.0f} physics steps/s", flush=True)
     return rows
 
 
+COLUMNS = ("| env | batch | control steps/s | physics steps/s | s per call | compile s | vs ant |\n"
+           "|---|---|---|---|---|---|---|")
+
+
+def row_line(r: dict, ant: dict[int, dict]) -> str:
+    """One table row; ``ant`` maps batch size to the yardstick's row, the ratio's base."""
+    if r["oom"]:
+        return f"| {r['env']} | {r['batch']} | out of memory | | | | |"
+    ratio = r["physics"] / ant[r["batch"]]["physics"] if r["batch"] in ant else float("nan")
+    return (f"| {r['env']} | {r['batch']} | {r['control']:,.0f} | {r['physics']:,.0f} | "
+            f"{r['call_s']:.3f} | {r['compile_s']:.1f} | {ratio:.2f} |")
+
+
+def yardstick_rows(rows: list[dict]) -> dict[int, dict]:
+    return {r["batch"]: r for r in rows if r["env"] == YARDSTICK and not r["oom"]}
+
+
 def table(rows: list[dict], header: str) -> str:
     """Markdown table with the maze/ant physics-throughput ratio at each batch."""
-    ant = {r["batch"]: r for r in rows if r["env"] == YARDSTICK and not r["oom"]}
-    lines = [
-        header,
-        "",
-        "| env | batch | control steps/s | physics steps/s | s per call | compile s | vs ant |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        if r["oom"]:
-            lines.append(f"| {r['env']} | {r['batch']} | out of memory | | | | |")
-            continue
-        ratio = r["physics"] / ant[r["batch"]]["physics"] if r["batch"] in ant else float("nan")
-        lines.append(
-            f"| {r['env']} | {r['batch']} | {r['control']:,.0f} | {r['physics']:,.0f} | "
-            f"{r['call_s']:.3f} | {r['compile_s']:.1f} | {ratio:.2f} |"
-        )
-    return "\n".join(lines) + "\n"
+    ant = yardstick_rows(rows)
+    return "\n".join([header, "", COLUMNS, *(row_line(r, ant) for r in rows)]) + "\n"
 
 
 def main() -> None:
@@ -178,7 +189,6 @@ def main() -> None:
         p.error(f"unknown envs {unknown}; valid names: {sorted(envs_mjx.REGISTRY)}")
     names = ([] if a.no_yardstick else [YARDSTICK]) + tasks  # a cut run keeps it
     batches = [int(b) for b in a.batch_sizes.split(",")]
-    rows = run(names, batches, a.steps, a.repeats, overrides, a.ant_solver)
     device = jax.devices()[0]
     header = (
         f"{datetime.date.today()}, {device.platform} ({device.device_kind}), jax {jax.__version__}, "
@@ -186,11 +196,22 @@ def main() -> None:
         + (f", the ant's solver {a.ant_solver[0]}/{a.ant_solver[1]}" if a.ant_solver else "")
         + (f", XLA_FLAGS {os.environ['XLA_FLAGS']}" if os.environ.get("XLA_FLAGS") else "")
     )
-    text = table(rows, header)
-    print(text)
+    on_row = None
     if a.out is not None:
         with open(a.out, "a") as f:
-            f.write(text + "\n")
+            f.write(f"{header}\n\n{COLUMNS}\n")
+        measured: list[dict] = []
+
+        def on_row(row: dict) -> None:
+            measured.append(row)
+            with open(a.out, "a") as f:
+                f.write(row_line(row, yardstick_rows(measured)) + "\n")
+
+    rows = run(names, batches, a.steps, a.repeats, overrides, a.ant_solver, on_row=on_row)
+    print(table(rows, header))
+    if a.out is not None:
+        with open(a.out, "a") as f:
+            f.write("\n")
 
 
 if __name__ == "__main__":

@@ -22,10 +22,15 @@
 # measured at their default sizes (docs/benchmarks.md, "AntFall's epoch on the fixed
 # physics", "Checkpoint writes and reads", "AntFall's physics at 1,280 envs", "The
 # yardstick on the fixed physics", both of its solvers at 8,192 envs on 2026-12-24), so
-# the next call is the yardstick at two more batch sizes, at most 500 s:
+# the next call is the yardstick at two more batch sizes, at most 500 s. Its two passes
+# (step 5's solvers) take up to T5 each, so the call's timeout must be at least
+# 2 x T5 + about 60 s (the install and steps 1-4's cut starts): on 2026-12-24 a call of
+# T5=230 under a 300 s timeout was cut in its second pass. Leave the command's output
+# unpiped (no `| tail`): a pipe's buffer dies with a cut call, while each row printed
+# here reaches the device tool's output and each measured row is in $OUT already.
 #
 #   T1=1 T2=1 T3=1 T4=1 T5=250 YARDSTICK_BATCH=1024,16384 \
-#     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"])
+#     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"]; timeout 580)
 #   MEMBERS=1 RK4_MEMBERS=1 NUM_ENVS=4 SEEDS="[0]" PHYSICS_BATCH=4 YARDSTICK_BATCH=4 \
 #     bash experiments/gpu_planning_probe.sh    # CPU smoke run
 #
@@ -51,15 +56,15 @@ reduced=(--envs antfall --num-envs "$num_envs" --worker-utd 0.1 --set worker_bat
          --set manager_updates_per_step=0.5 --set mdn_updates_per_step=0.5)
 echo "== 1. AntFall epoch, $members members, line search 4"
 timeout "${T1:-200}" $py experiments/bench_train.py "${reduced[@]}" --members "$members" \
-  --set 'env_overrides={ls_iterations: 4}' --out "$out/antfall_ls4.md" 2>&1 | grep -E "^antfall|physics|Error"
+  --set 'env_overrides={ls_iterations: 4}' --out "$out/antfall_ls4.md" 2>&1 | grep --line-buffered -E "^antfall|physics|Error"
 echo "== 2. checkpoint writes and reads, AntMaze, seeds $seeds of each algorithm"
 timeout "${T2:-150}" $py experiments/bench_checkpoint.py --env antmaze \
   --sweep experiments/sweeps/table1_fast_gpu.yaml --set "seeds=$seeds" \
-  --set "config.num_envs=$num_envs" --repeats 2 --out "$out/checkpoint.md" 2>&1 | grep -E "^\||Error" | awk '!seen[$0]++'
+  --set "config.num_envs=$num_envs" --repeats 2 --out "$out/checkpoint.md" 2>&1 | grep --line-buffered -E "^\||Error" | awk '!seen[$0]++ { print; fflush() }'
 echo "== 3. AntFall epoch, $rk4_members members, RK4, line search 4"
 timeout "${T3:-240}" $py experiments/bench_train.py "${reduced[@]}" --members "$rk4_members" \
   --set 'env_overrides={integrator: rk4, ls_iterations: 4}' --out "$out/antfall_rk4_ls4.md" \
-  2>&1 | grep -E "^antfall|physics|Error"
+  2>&1 | grep --line-buffered -E "^antfall|physics|Error"
 physics_batch=${PHYSICS_BATCH:-1280}
 for row in ${PHYSICS_ROWS:-integrator=rk4 substeps=20 euler}; do
   overrides=${row#euler}
@@ -67,7 +72,7 @@ for row in ${PHYSICS_ROWS:-integrator=rk4 substeps=20 euler}; do
   limit=${T4:-$([ "$row" = integrator=rk4 ] && echo 160 || echo 80)}
   echo "== 4. AntFall physics, $physics_batch envs, ${overrides:-euler as the envs step} (at most $limit s)"
   antfall_physics "$limit" "$physics_batch" ${overrides:+--override $overrides} \
-    --out "$out/physics_$physics_batch.md" | grep -E "^\| antfall|Error"
+    --out "$out/physics_$physics_batch.md" | grep --line-buffered -E "^\| antfall|Error"
 done
 yardstick_batch=${YARDSTICK_BATCH:-8192}
 for solver in ${ANT_SOLVERS:-brax 10/10}; do
@@ -81,6 +86,6 @@ for solver in ${ANT_SOLVERS:-brax 10/10}; do
     echo "== 5. yardstick, $yardstick_batch envs, the ant alone at solver $solver (at most $limit s)"
   fi
   timeout "$limit" $py experiments/bench_envs.py --batch-sizes "$yardstick_batch" "${args[@]}" \
-    --steps 20 --repeats 2 --out "$out/yardstick.md" 2>&1 | grep -E "physics steps/s$|^\| a|Error"
+    --steps 20 --repeats 2 --out "$out/yardstick.md" 2>&1 | grep --line-buffered -E "physics steps/s$|^\| a|Error"
 done
 date -u
