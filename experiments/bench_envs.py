@@ -156,6 +156,7 @@ def row_line(r: dict, ant: dict[int, dict]) -> str:
 
 
 def yardstick_rows(rows: list[dict]) -> dict[int, dict]:
+    """The yardstick's measured rows by batch size (the ratio's bases)."""
     return {r["batch"]: r for r in rows if r["env"] == YARDSTICK and not r["oom"]}
 
 
