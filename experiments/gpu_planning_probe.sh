@@ -22,8 +22,8 @@
 # measured at their default sizes (docs/benchmarks.md, "AntFall's epoch on the fixed
 # physics", "Checkpoint writes and reads", "AntFall's physics at 1,280 envs", "The
 # yardstick on the fixed physics", both of its solvers at 8,192 envs on 2026-12-24), so
-# the next call is the yardstick at two more batch sizes, at most 500 s. Its two passes
-# (step 5's solvers) take up to T5 each, so the call's timeout must be at least
+# the next call is the yardstick at two more batch sizes, at most 500 s of benches. Its two
+# passes (step 5's solvers) take up to T5 each, so the call's timeout must be at least
 # 2 x T5 + about 60 s (the install and steps 1-4's cut starts): on 2026-12-24 a call of
 # T5=230 under a 300 s timeout was cut in its second pass. Leave the command's output
 # unpiped (no `| tail`): a pipe's buffer dies with a cut call, while each row printed
