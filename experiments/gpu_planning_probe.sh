@@ -19,18 +19,18 @@
 #      (Brax runs it at 1 / 4): the ratio at one solver is the contacts' share.
 #      ANT_SOLVERS picks among "brax" and I/L settings, e.g. "brax 10/10 4/8".
 # All five steps' timeouts add up to more than a device call's 10 minutes. All five are
-# measured at their default sizes (docs/benchmarks.md, "AntFall's epoch on the fixed
-# physics", "Checkpoint writes and reads", "AntFall's physics at 1,280 envs", "The
-# yardstick on the fixed physics", both of its solvers at 8,192 envs on 2026-12-24), so
-# the next call is the yardstick at two more batch sizes, at most 500 s of benches. Its two
-# passes (step 5's solvers) take up to T5 each, so the call's timeout must be at least
-# 2 x T5 + about 60 s (the install and steps 1-4's cut starts): on 2026-12-24 a call of
-# T5=230 under a 300 s timeout was cut in its second pass. Leave the command's output
-# unpiped (no `| tail`): a pipe's buffer dies with a cut call, while each row printed
-# here reaches the device tool's output and each measured row is in $OUT already.
+# measured (docs/benchmarks.md, "AntFall's epoch on the fixed physics", "Checkpoint
+# writes and reads", "AntFall's physics at 1,280 envs", "The yardstick on the fixed
+# physics": both of its solvers at 1,024, 8,192 and 16,384 envs on 2026-12-24), so a
+# call reruns one step with the others' T at 1. Step 5's two passes take up to T5 each,
+# so its call's timeout must be at least 2 x T5 + about 60 s (the install and steps
+# 1-4's cut starts): on 2026-12-24 a call of T5=230 under a 300 s timeout was cut in its
+# second pass, and one of T5=220 at two batch sizes took 231 s. Leave the command's
+# output unpiped (no `| tail`): a pipe's buffer dies with a cut call, while each row
+# printed here reaches the device tool's output and each measured row is in $OUT already.
 #
-#   T1=1 T2=1 T3=1 T4=1 T5=250 YARDSTICK_BATCH=1024,16384 \
-#     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"]; timeout 580)
+#   T1=1 T2=1 T3=1 T4=1 T5=220 YARDSTICK_BATCH=1024,16384 \
+#     bash experiments/gpu_planning_probe.sh   # on the device (carry [".whl"]; timeout 520)
 #   MEMBERS=1 RK4_MEMBERS=1 NUM_ENVS=4 SEEDS="[0]" PHYSICS_BATCH=4 YARDSTICK_BATCH=4 \
 #     bash experiments/gpu_planning_probe.sh    # CPU smoke run
 #
