@@ -119,9 +119,9 @@ def is_oom(err: Exception) -> bool:
 
 def run(names: list[str], batches: list[int], steps: int, repeats: int, overrides: dict,
         ant_solver: tuple[int, int] | None = None,
-        on_row: Callable[[dict], None] | None = None) -> list[dict]:
-    """Bench rows (one per env and batch), each passed to ``on_row`` as soon as it is
-    measured; an env's sweep stops at its first OOM."""
+        on_row: Callable[[dict, list[dict]], None] | None = None) -> list[dict]:
+    """Bench rows (one per env and batch), each passed to ``on_row`` with the rows so far
+    as soon as it is measured; an env's sweep stops at its first OOM."""
     rows = []
     for name in names:
         env, n_frames, limit = make_env(name, overrides, ant_solver)
@@ -135,7 +135,7 @@ def run(names: list[str], batches: list[int], steps: int, repeats: int, override
                 row = {"env": name, "batch": batch, "oom": True}
             rows.append(row)
             if on_row is not None:
-                on_row(row)
+                on_row(row, rows)
             if row["oom"]:
                 break
             print(f"{name} batch {batch}: {res['physics']:.0f} physics steps/s", flush=True)
@@ -201,12 +201,10 @@ def main() -> None:
     if a.out is not None:
         with open(a.out, "a") as f:
             f.write(f"{header}\n\n{COLUMNS}\n")
-        measured: list[dict] = []
 
-        def on_row(row: dict) -> None:
-            measured.append(row)
+        def on_row(row: dict, so_far: list[dict]) -> None:
             with open(a.out, "a") as f:
-                f.write(row_line(row, yardstick_rows(measured)) + "\n")
+                f.write(row_line(row, yardstick_rows(so_far)) + "\n")
 
     rows = run(names, batches, a.steps, a.repeats, overrides, a.ant_solver, on_row=on_row)
     print(table(rows, header))

@@ -19,7 +19,7 @@ def test_out_collects_each_calls_table_with_its_settings(tmp_path, monkeypatch):
         rate = 100.0 * (1 + len(overrides))
         row = {"env": names[0], "batch": batches[0], "oom": False, "control": rate,
                "physics": 5 * rate, "call_s": 0.5, "compile_s": 1.0}
-        on_row(row)
+        on_row(row, [row])
         return [row]
 
     monkeypatch.setattr(bench_envs, "run", fake_run)
