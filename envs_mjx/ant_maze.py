@@ -27,6 +27,8 @@ ANT_NQ, ANT_NV = 15, 14  # the ant's qpos / qvel entries come first; blocks foll
 TIME_SCALE = 0.001  # observation time feature t * 0.001
 RESET_QPOS_NOISE = 0.1
 RESET_QVEL_NOISE = 0.1
+# C MuJoCo's mjMAXVAL: beyond it (or at inf/NaN) mj_checkPos / mj_checkVel warn and reset.
+MAX_STATE_VALUE = 1e10
 
 
 def torso_up_z(quat: jax.Array) -> jax.Array:
@@ -43,6 +45,26 @@ def contacts_within_margin(data: mjx.Data) -> jax.Array:
     """
     c = data._impl.contact
     return jnp.sum(c.dist - c.includemargin < 0).astype(jnp.float32)
+
+
+def physics_ok(data: mjx.Data) -> jax.Array:
+    """Whether ``qpos`` and ``qvel`` are finite and within :data:`MAX_STATE_VALUE`."""
+    bounded = lambda x: jnp.all(jnp.abs(x) < MAX_STATE_VALUE)  # noqa: E731 (False at NaN)
+    return bounded(data.qpos) & bounded(data.qvel)
+
+
+def hold_on_failure(ok: jax.Array, new: mjx.Data, before: mjx.Data) -> mjx.Data:
+    """``new`` where the physics step succeeded, else ``before`` brought to rest.
+
+    MJX has no C MuJoCo's reset on a diverged state: one NaN in one env of a training
+    batch reaches the replay buffers and, through the shared networks, every update
+    after it. A failed step instead leaves the bodies where they were with zero
+    velocity (and a cold solver warm start), and the env reports it (``physics_failed``).
+    On a state that stepped fine this is the identity, so no trajectory changes.
+    """
+    rest = before.replace(qvel=jnp.zeros_like(before.qvel),
+                          qacc_warmstart=jnp.zeros_like(before.qacc_warmstart))
+    return jax.tree.map(lambda a, b: jnp.where(ok, a, b), new, rest)
 
 
 # Contact cap per task, about twice the most contacts ever within margin in one physics
@@ -128,6 +150,7 @@ class AntMazeEnv(Env):
         obs = self._obs(data, t)
         reward, metrics = self._task(obs, goal)
         metrics["contacts"] = jnp.zeros((), jnp.float32)  # no collision has run yet
+        metrics["physics_failed"] = jnp.zeros((), jnp.float32)
         return State(
             pipeline_state=data,
             obs=obs,
@@ -138,7 +161,12 @@ class AntMazeEnv(Env):
         )
 
     def step(self, state: State, action: jax.Array) -> State:
-        """``n_frames`` physics steps under the clipped torques; t += 1."""
+        """``n_frames`` physics steps under the clipped torques; t += 1.
+
+        A step whose physics diverges (inf/NaN, or beyond :data:`MAX_STATE_VALUE`) is
+        undone: the state before it, at rest, with ``metrics["physics_failed"]`` 1
+        (:func:`hold_on_failure`).
+        """
         ctrl = jnp.clip(action, -ACTION_LIMIT, ACTION_LIMIT)
         data = state.pipeline_state.replace(ctrl=ctrl)
         def substep(_, carry):
@@ -147,11 +175,14 @@ class AntMazeEnv(Env):
                 d = mjx.step(self.mjx_model, d)
             return d, jnp.maximum(most, contacts_within_margin(d))
 
-        data, contacts = jax.lax.fori_loop(0, self.n_frames, substep, (data, jnp.zeros((), jnp.float32)))
+        new, contacts = jax.lax.fori_loop(0, self.n_frames, substep, (data, jnp.zeros((), jnp.float32)))
+        ok = physics_ok(new)
+        data = hold_on_failure(ok, new, state.pipeline_state)
         t = state.info["t"] + 1
         obs = self._obs(data, t)
         reward, metrics = self._task(obs, state.info["goal"])
         metrics["contacts"] = contacts
+        metrics["physics_failed"] = 1.0 - ok.astype(jnp.float32)
         return state.replace(
             pipeline_state=data,
             obs=obs,

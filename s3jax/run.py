@@ -47,11 +47,46 @@ class RunResult:
     run_dir: Path | None
 
 
-def _first_nonfinite(metrics: dict[str, np.ndarray]) -> str | None:
+def _nonfinite(metrics: dict[str, np.ndarray], labels: list[str]) -> dict[str, list[str]]:
+    """Each metric with an inf/NaN value, mapped to the members (labels) that have it."""
+    out = {}
     for k in sorted(metrics):
-        if not np.all(np.isfinite(metrics[k])):
-            return k
-    return None
+        bad = ~np.isfinite(np.asarray(metrics[k], dtype=np.float64).reshape(len(labels), -1))
+        if bad.any():
+            out[k] = [label for label, b in zip(labels, bad.any(axis=1), strict=True) if b]
+    health = np.asarray(metrics.get("health/params_finite", np.ones(len(labels))))
+    if np.any(health < 1):
+        out["parameters"] = [label for label, h in zip(labels, health, strict=True) if h < 1]
+    return out
+
+
+def _nonfinite_error(epoch: int, bad: dict[str, list[str]], metrics: dict[str, np.ndarray],
+                     labels: list[str], run_dir: Path | None) -> NonFiniteError:
+    """The error for a diverged epoch, naming its non-finite metrics and their members.
+
+    A diverged epoch is not logged, so under a run directory its metrics go to
+    ``nonfinite.json`` (every member's value of every metric): which ones broke, in which
+    members, is what tells a diverged update from a diverged env.
+    """
+    first = next(iter(bad))
+    others = [k for k in bad if k != first]
+    where = f" (members {', '.join(bad[first])}" + (
+        f"; also non-finite: {', '.join(others)})" if others else ")")
+    if run_dir is not None:
+        record = {
+            "epoch": epoch,
+            "nonfinite": bad,
+            "metrics": {k: {label: (x if np.isfinite(x) else str(x)) for label, x in
+                            zip(labels, np.asarray(v, dtype=np.float64).reshape(len(labels), -1)
+                                .mean(axis=1).tolist(), strict=True)}
+                        for k, v in sorted(metrics.items())},
+        }
+        replace_text(Path(run_dir) / "nonfinite.json", json.dumps(record, indent=1) + "\n")
+    kept = f" under {run_dir}; the epoch's metrics are in nonfinite.json" if run_dir else ""
+    return NonFiniteError(
+        f"non-finite value in {first!r} at epoch {epoch}{where}; stopping. The last good "
+        f"checkpoint is kept{kept}."
+    )
 
 
 def _truncate_metrics(path: Path, start_epoch: int) -> None:
@@ -230,18 +265,13 @@ def run_population(
                                   landing_moments(state, traj))
             metrics["time/eval_s"] = np.full(len(seeds), time.time() - t1)
         metrics["time/epoch_s"] = np.full(len(seeds), dt)
-        bad = _first_nonfinite(metrics)
-        if bad is None and np.any(metrics["health/params_finite"] < 1):
-            bad = "parameters"
-        if bad is not None:
+        bad = _nonfinite(metrics, list(labels))
+        if bad:
             if logger:
                 logger.close()
             if ckpt:
                 ckpt.close()
-            raise NonFiniteError(
-                f"non-finite value in {bad!r} at epoch {epoch}; stopping. The last good "
-                f"checkpoint is kept{' under ' + str(run_dir) if run_dir else ''}."
-            )
+            raise _nonfinite_error(epoch, bad, metrics, list(labels), run_dir)
         history.append({k: np.asarray(v) for k, v in metrics.items()})
         if logger:
             logger.log(epoch, metrics, steps_per_s)

@@ -328,8 +328,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 next_obs=hi.worker_observation(next_obs, next_subgoal), terminal=terminal,
             )
             contacts = next_state.metrics.get("contacts", jnp.zeros(n))
+            failed = next_state.metrics.get("physics_failed", jnp.zeros(n))
             out = (transition, obs, action, next_state.reward, next_state.metrics["distance"],
-                   contacts)
+                   contacts, failed)
             return (next_state, next_subgoal), out
 
         keys = jax.random.split(key, c)
@@ -355,7 +356,7 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 agent, obs0, goal, jax.random.split(k_g, n), hyper.manager_noise
             )
             last = m == periods - 1
-            env_state, (w_tr, obs_seq, act_seq, r_ext, dist, contacts) = worker_steps(
+            env_state, (w_tr, obs_seq, act_seq, r_ext, dist, contacts, failed) = worker_steps(
                 agent, env_state, subgoal, k_w, hyper.worker_noise, last
             )
             steps_after = global_episode * steps_per_episode + (m + 1) * c * n
@@ -403,6 +404,9 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
             }
             if contact_cap is not None:
                 metrics["env/at_contact_cap"] = (contacts >= contact_cap).mean()
+            if "physics_failed" in env_state.metrics:
+                # share of env steps whose diverged physics the env undid (ant_maze.py)
+                metrics["env/physics_failed"] = failed.mean()
             positions = jnp.concatenate([obs_seq[:, :, :gd], env_state.obs[None, :, :gd]], 0)
             return (ts, env_state, phi, key), (metrics, dist, positions[:-1])
 
@@ -520,13 +524,15 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
                 )
                 s2 = jax.vmap(env.step)(s, action)
                 g2 = hi.subgoal_transition(s.obs[:, :gd], g, s2.obs[:, :gd])
-                return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd], upright(s2), contacts(s2))
+                failed = s2.metrics.get("physics_failed", jnp.zeros(e))
+                return (s2, g2), (s2.metrics["distance"], s2.obs[:, :gd], upright(s2),
+                                  contacts(s2), failed)
 
-            (env_state, _), (dist, pos, up, con) = jax.lax.scan(
+            (env_state, _), (dist, pos, up, con, failed) = jax.lax.scan(
                 step, (env_state, subgoal), None, length=c)
-            return env_state, (dist, pos, up, con, obs0, subgoal)
+            return env_state, (dist, pos, up, con, failed, obs0, subgoal)
 
-        _, (dist, pos, up, con, obs_m, subgoals) = jax.lax.scan(
+        _, (dist, pos, up, con, failed, obs_m, subgoals) = jax.lax.scan(
             period, states, None, length=periods)
         starts = obs_m[..., :gd]
         targets = starts + subgoals
@@ -546,6 +552,8 @@ def make_train(config: TrainConfig, env=None) -> Trainer:
         if contact_cap is not None:
             metrics["eval/max_contacts"] = con.max()
             metrics["eval/at_contact_cap"] = (con >= contact_cap).mean()
+        if "physics_failed" in states.metrics:
+            metrics["eval/physics_failed"] = failed.mean()
         trajectory = {
             "positions": jnp.swapaxes(pos.reshape(T, e, gd), 0, 1),
             "subgoal_starts": jnp.swapaxes(starts, 0, 1),

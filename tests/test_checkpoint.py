@@ -481,6 +481,12 @@ def test_divergence_stops_with_nonfinite_error(stopped, tmp_path):
         train(run_dir, hypers=hypers)
     name = err.value.args[0].split("'")[1]
     assert name.startswith("adjacency/") or name == "parameters", name
+    assert f"(members {LABELS[1]}" in err.value.args[0]
+    record = json.loads((run_dir / "nonfinite.json").read_text())
+    assert record["epoch"] == 1 and name in record["nonfinite"]
+    assert all(members == [LABELS[1]] for members in record["nonfinite"].values()), record
+    assert all(isinstance(v[LABELS[0]], float) for v in record["metrics"].values())
+    assert set(record["metrics"]) >= {"env_steps", "worker/critic_loss", "adjacency/loss"}
     ckpt = RunCheckpointer(run_dir)
     assert ckpt.latest_epoch() == 0
     epoch, state = ckpt.restore(stopped.abstract)

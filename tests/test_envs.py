@@ -110,6 +110,33 @@ def test_upright_is_the_torso_up_axis(compiled: Compiled):
         assert float(metrics["upright"]) == pytest.approx(want, abs=1e-6)
 
 
+def test_a_diverged_step_is_undone_and_reported_in_its_env_alone(compiled: Compiled):
+    """NaN torques (env 1) and a velocity past C MuJoCo's mjMAXVAL (env 2) make the physics
+    diverge: those envs keep their bodies where they were, at rest, with finite
+    observations and ``physics_failed`` 1; the other envs step exactly as they would
+    have, and the held env steps on normally."""
+    state = compiled.reset(jax.random.split(jax.random.PRNGKey(7), BATCH))
+    for a in random_actions(jax.random.PRNGKey(8), 3):
+        state = compiled.step(state, a)
+    assert np.all(np.asarray(state.metrics["physics_failed"]) == 0)
+    data = state.pipeline_state
+    state = state.replace(pipeline_state=data.replace(qvel=data.qvel.at[2, 0].set(1e11)))
+    action = random_actions(jax.random.PRNGKey(9), 1)[0]
+    healthy = compiled.step(state, action)
+    broken = compiled.step(state, action.at[1].set(jnp.nan))
+    np.testing.assert_array_equal(broken.metrics["physics_failed"], [0.0, 1.0, 1.0, 0.0])
+    assert np.all(np.isfinite(broken.obs))
+    before = state.pipeline_state
+    for i in (1, 2):
+        np.testing.assert_array_equal(broken.pipeline_state.qpos[i], before.qpos[i])
+        assert np.all(np.asarray(broken.pipeline_state.qvel[i]) == 0)
+    for i in (0, 3):
+        np.testing.assert_array_equal(broken.obs[i], healthy.obs[i])
+    on = compiled.step(broken, action)
+    np.testing.assert_array_equal(on.metrics["physics_failed"], [0.0, 0.0, 0.0, 0.0])
+    assert np.all(np.isfinite(on.obs)) and np.any(on.obs[1] != broken.obs[1])
+
+
 def test_attributes(compiled: Compiled):
     env = compiled.env
     assert (env.observation_size, env.action_size, env.action_limit) == (30, 8, 30.0)
@@ -761,3 +788,36 @@ def test_envs_physics_check_mjx_backend_steps_the_same_rollouts_as_c_mujoco():
     np.testing.assert_allclose(m["xyz"], c["xyz"], atol=MJX_C_TOL_FLOOR)
     assert m["upright"].all() and c["upright"].all()
     assert m["pen"].shape == c["pen"].shape == (2,) and np.all(m["pen"] >= 0)
+
+
+def test_physics_failures_rejects_bad_input_before_compiling():
+    from experiments import physics_failures as pf
+
+    for argv, message in ((["--tasks", "antjump"], "unknown Ant task 'antjump'"),
+                          (["--tasks", "pointmaze"], "unknown Ant task"),
+                          (["--envs", "0"], "must be positive"),
+                          (["--steps", "5", "--inject-nan", "5"], r"in \[0, 5\)")):
+        with pytest.raises(SystemExit, match=message):
+            pf.main(argv)
+    with pytest.raises(ValueError, match="ls_iteration"):
+        pf.main(["--tasks", "antpush", "--override", "ls_iteration=4"])
+
+
+@pytest.mark.slow
+def test_physics_failures_counts_exactly_the_injected_failures(tmp_path, capsys):
+    """``experiments/physics_failures.py``: NaN torques in env 0 at one step of each
+    episode give one failed step per episode under both torque kinds, finite
+    observations throughout, and the rows in --out as printed."""
+    from experiments import physics_failures as pf
+
+    out = tmp_path / "failures.md"
+    rows = pf.main(["--tasks", "antpush", "--envs", "3", "--steps", "6", "--seconds", "0",
+                    "--inject-nan", "2", "--override", "ls_iterations=4", "--out", str(out)])
+    assert [r["torques"] for r in rows] == ["uniform", "bangbang"]
+    for r in rows:
+        assert (r["episodes"], r["control_steps"]) == (1, 18)
+        assert (r["failed_steps"], r["envs_with_failure"], r["obs_finite"]) == (1, 1, True)
+    text = out.read_text()
+    assert "overrides {'ls_iterations': 4}" in text
+    assert [line for line in text.splitlines() if line.startswith("| antpush")] == [
+        pf.row_text(r) for r in rows]

@@ -43,6 +43,7 @@ def _check_evaluation(trainer, hypers, state) -> None:
     assert np.all(np.abs(upright) <= 1 + 1e-5) and np.all(upright[:, :, 0] > 0.5)
     np.testing.assert_allclose(ev["eval/flipped_final"], (upright[:, :, -1] < 0).mean(1))
     assert np.all(ev["eval/at_contact_cap"] == 0)
+    assert np.all(ev["eval/physics_failed"] == 0)  # no step needed undoing
     assert np.all(ev["eval/max_contacts"] >= 3) and np.all(ev["eval/max_contacts"] < 16)
     positions = np.asarray(traj["positions"])
     assert positions.shape == (3, TINY_ANT["num_eval_episodes"], 500, trainer.env.goal_dims)
@@ -80,4 +81,5 @@ def test_three_algorithms_train_on_ant_without_recompiling(env):
     np.testing.assert_allclose(flipped, np.round(flipped), atol=1e-5)
     assert np.all((flipped >= 0) & (flipped <= TINY_ANT["num_envs"]))
     assert np.all(metrics["env/at_contact_cap"] == 0)
+    assert np.all(metrics["env/physics_failed"] == 0)
     _check_evaluation(trainer, hypers, state)
