@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     overrides = dict(parse_override(o) for o in args.override)
     envs_mjx.config_of(tasks[0], **overrides)  # a bad override fails before compiling
     device = jax.devices()[0]
-    title = (f"\n{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
+    title = (f"\n{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, "
              f"{getattr(device, 'device_kind', device.platform)}, overrides {overrides or 'none'}, "
              f"{args.steps} control steps an episode, seed {args.seed}\n\n{HEADER}")
     print(title, flush=True)
