@@ -271,6 +271,9 @@ def run_population(
                 logger.close()
             if ckpt:
                 ckpt.close()
+            if run_dir is not None:  # this call's timings, stopped "nonfinite"
+                write_summary(run_dir, trainer, labels, history, clock, "nonfinite",
+                              epoch - 1, start_epoch, refilled_buffers=bool(refill))
             raise _nonfinite_error(epoch, bad, metrics, list(labels), run_dir)
         history.append({k: np.asarray(v) for k, v in metrics.items()})
         if logger:

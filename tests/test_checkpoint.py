@@ -487,6 +487,9 @@ def test_divergence_stops_with_nonfinite_error(stopped, tmp_path):
     assert all(members == [LABELS[1]] for members in record["nonfinite"].values()), record
     assert all(isinstance(v[LABELS[0]], float) for v in record["metrics"].values())
     assert set(record["metrics"]) >= {"env_steps", "worker/critic_loss", "adjacency/loss"}
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert (summary["stopped"], summary["last_epoch"], summary["epochs_run"]) == ("nonfinite", 0, 2)
+    assert summary["calls"][-1]["stopped"] == "nonfinite"
     ckpt = RunCheckpointer(run_dir)
     assert ckpt.latest_epoch() == 0
     epoch, state = ckpt.restore(stopped.abstract)
