@@ -150,9 +150,10 @@ def row_line(r: dict, ant: dict[int, dict]) -> str:
     """One table row; ``ant`` maps batch size to the yardstick's row, the ratio's base."""
     if r["oom"]:
         return f"| {r['env']} | {r['batch']} | out of memory | | | | |"
-    ratio = r["physics"] / ant[r["batch"]]["physics"] if r["batch"] in ant else float("nan")
+    ratio = (f"{r['physics'] / ant[r['batch']]['physics']:.2f}" if r["batch"] in ant
+             else "no yardstick")
     return (f"| {r['env']} | {r['batch']} | {r['control']:,.0f} | {r['physics']:,.0f} | "
-            f"{r['call_s']:.3f} | {r['compile_s']:.1f} | {ratio:.2f} |")
+            f"{r['call_s']:.3f} | {r['compile_s']:.1f} | {ratio} |")
 
 
 def yardstick_rows(rows: list[dict]) -> dict[int, dict]:

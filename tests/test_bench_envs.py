@@ -39,6 +39,7 @@ def test_out_collects_each_calls_table_with_its_settings(tmp_path, monkeypatch):
     assert headers[1].endswith("overrides none, XLA_FLAGS --xla_gpu_triton_gemm_any=True")
     assert rows[0].startswith("| antfall | 8 | 200 | 1,000 |")
     assert rows[1].startswith("| antfall | 8 | 100 | 500 |")
+    assert rows[0].endswith("| no yardstick |")  # not a ratio of nan
     assert lines.index(headers[0]) < lines.index(rows[0]) < lines.index(headers[1]) < lines.index(rows[1])
 
 
