@@ -328,15 +328,34 @@ def epoch_timing(run_dir: str | Path) -> dict[str, float]:
             "env_steps_per_s": members * steps / epoch_s}
 
 
+def undone_steps(run_dir: str | Path) -> int | None:
+    """Env steps whose diverged physics the Ant envs undid, summed over every member and
+    epoch (``env/physics_failed``, a share of each epoch's env steps); None for a run
+    that did not log it (PointMaze, or code from before the check)."""
+    rows = read_metrics(run_dir)
+    shares = [(r["member"], r["epoch"], r.get("env/physics_failed", math.nan)) for r in rows]
+    if not any(math.isfinite(x) for *_, x in shares):
+        return None
+    steps = {(r["member"], r["epoch"]): r["env_steps"] for r in rows}
+    total = 0.0
+    for member, epoch, share in shares:
+        if math.isfinite(share):
+            per_epoch = steps[(member, epoch)] - steps.get((member, epoch - 1), 0.0)
+            total += share * per_epoch
+    return round(total)
+
+
 def provenance(run_dirs: Iterable[str | Path]) -> str:
     """Markdown rows of what produced each run's numbers: card and date from its
     ``summary.json``, wall-clock summed over the run's device calls (a resumed run's
     ``calls``) with their count and any call that refilled its replay buffers (resumed
     from a checkpoint without them), the first call's compile (later calls load it from
-    XLA's cache), epoch and evaluation times from :func:`epoch_timing`."""
+    XLA's cache), epoch and evaluation times from :func:`epoch_timing`, and the physics
+    steps the envs undid (:func:`undone_steps`)."""
     head = ["Task", "run", "card", "finished (UTC)", "env steps / member", "members",
             "wall s (calls)", "compile s (epoch / evaluation; wall)", "epoch s",
-            "evaluation s (with its record)", "env steps/s", "peak GiB"]
+            "evaluation s (with its record)", "env steps/s", "peak GiB",
+            "physics steps undone"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for run_dir in run_dirs:
         path = Path(run_dir) / "summary.json"
@@ -359,6 +378,7 @@ def provenance(run_dirs: Iterable[str | Path]) -> str:
                if calls[0].get("compile_wall_s") is not None else ""),
             _num(timing["epoch_s"], ".1f"), _num(timing["eval_s"], ".1f"),
             _num(timing["env_steps_per_s"], ",.0f"), _num(s["peak_device_gib"], ".2f"),
+            "not logged" if (undone := undone_steps(run_dir)) is None else f"{undone:,}",
         ]) + " |")
     return "\n".join(lines) + "\n"
 

@@ -472,6 +472,21 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
     (resumed / "summary.json").write_text(json.dumps(summary))
     assert _cells(tables.provenance([resumed]).splitlines()[2])[6] == (
         "1,500 (2; buffers refilled in call 2)")
+    # the physics steps the Ant envs undid: PointMaze logs none; a run that logs the
+    # share gets share x each epoch's env steps, summed over members and epochs
+    assert cells[12] == "not logged"
+    undone = _rewrite_success(run_dir, tmp_path / "undone", {})
+    rows = _csv_rows(undone)
+    for r in rows:
+        r["env/physics_failed"] = 0.0
+    rows[-1]["env/physics_failed"] = 2 / per_epoch  # the last epoch of the last member
+    rows[2]["env/physics_failed"] = 3 / per_epoch
+    with open(undone / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    assert tables.undone_steps(undone) == 5
+    assert _cells(tables.provenance([undone]).splitlines()[2])[12] == "5"
 
 
 def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_dir, tmp_path):
