@@ -332,17 +332,13 @@ def undone_steps(run_dir: str | Path) -> int | None:
     """Env steps whose diverged physics the Ant envs undid, summed over every member and
     epoch (``env/physics_failed``, a share of each epoch's env steps); None for a run
     that did not log it (PointMaze, or code from before the check)."""
-    rows = read_metrics(run_dir)
-    shares = [(r["member"], r["epoch"], r.get("env/physics_failed", math.nan)) for r in rows]
-    if not any(math.isfinite(x) for *_, x in shares):
+    # env_steps counts a member's steps through epoch e: (e + 1) epochs of equal length
+    logged = [r for r in read_metrics(run_dir)
+              if math.isfinite(r.get("env/physics_failed", math.nan))]
+    if not logged:
         return None
-    steps = {(r["member"], r["epoch"]): r["env_steps"] for r in rows}
-    total = 0.0
-    for member, epoch, share in shares:
-        if math.isfinite(share):
-            per_epoch = steps[(member, epoch)] - steps.get((member, epoch - 1), 0.0)
-            total += share * per_epoch
-    return round(total)
+    return round(sum(r["env/physics_failed"] * r["env_steps"] / (r["epoch"] + 1)
+                     for r in logged))
 
 
 def provenance(run_dirs: Iterable[str | Path]) -> str:
