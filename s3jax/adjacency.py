@@ -139,10 +139,14 @@ def update_adjacency(
 
 
 def _distance(a: jax.Array, b: jax.Array) -> jax.Array:
-    """Euclidean distance over the last axis with a finite (zero) gradient at ``a == b``."""
+    """Euclidean distance over the last axis with a finite (zero) gradient at ``a == b``.
+
+    A NaN stays NaN (``0 * sq``, not ``0``), so a diverged embedding shows in the
+    contrastive loss instead of reading as every pair at distance 0.
+    """
     sq = jnp.sum((a - b) ** 2, axis=-1)
     positive = sq > 0
-    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0 * sq)
 
 
 def contrastive_loss(
@@ -226,6 +230,14 @@ def adjacency_penalty(
 
     ``subgoal_xy`` is the relative subgoal (absolute units); differentiable in it, which is
     how the manager actor is pushed towards adjacent subgoals (TD3's ``penalty_fn``).
+
+    Exactly 0, with an exactly 0 gradient, where ``coef == 0`` (HIRO), whatever the
+    embedding is: HIRO trains an embedding it never uses, and an inf or NaN there must not
+    reach its manager actor (as :func:`s3jax.coarse_dynamics.potential` for beta = 0). The value is selected out, and the
+    subgoal enters the embedding behind a select as well, since a zero cotangent times a
+    NaN Jacobian is NaN.
     """
-    d = _distance(apply(params, state_xy), apply(params, state_xy + subgoal_xy))
-    return coef * jnp.maximum(d - margin, 0.0).mean()
+    on = jnp.asarray(coef) > 0
+    subgoal_in = jnp.where(on, subgoal_xy, jax.lax.stop_gradient(subgoal_xy))
+    d = _distance(apply(params, state_xy), apply(params, state_xy + subgoal_in))
+    return jnp.where(on, coef * jnp.maximum(d - margin, 0.0).mean(), 0.0)

@@ -141,3 +141,36 @@ def test_penalty_zero_within_margin_and_differentiable_outside():
     value, g = penalty(jnp.full((3, 2), 30.0))
     assert float(value) > 0.0
     assert jnp.all(jnp.isfinite(g)) and jnp.abs(g).sum() > 0
+
+
+def test_penalty_is_exactly_zero_without_coef_whatever_the_embedding():
+    """HIRO (coef 0) never sees an inf or NaN of the embedding it trains but does not use."""
+    s = jnp.zeros((3, 2))
+    g = jnp.full((3, 2), 30.0)
+    broken = jax.tree.map(lambda p: jnp.full_like(p, jnp.nan), EMBED_PARAMS)
+    huge = jax.tree.map(lambda p: jnp.full_like(p, 1e30), EMBED_PARAMS)
+
+    def value_and_grad(params, coef):
+        return jax.jit(jax.value_and_grad(
+            lambda g: adjacency_penalty(params, Embedding().apply, s, g, coef=coef)
+        ))(g)
+
+    for params in (broken, huge):
+        value, grad = value_and_grad(params, 0.0)
+        assert float(value) == 0.0
+        np.testing.assert_array_equal(grad, np.zeros((3, 2)))
+    value, grad = value_and_grad(broken, 20.0)  # HRAC and S3 surface it
+    assert np.isnan(float(value)) and np.isnan(np.asarray(grad)).all()
+    # ... and so does the embedding's own loss (a NaN distance is not a distance of 0)
+    pairs = jnp.zeros((4, 2)), jnp.ones((4, 2)), jnp.array([1.0, 0.0, 1.0, 0.0])
+    assert np.isnan(float(contrastive_loss(broken, Embedding().apply, *pairs)))
+    assert np.isfinite(float(contrastive_loss(EMBED_PARAMS, Embedding().apply, *pairs)))
+    # a traced coefficient (a population of HIRO and HRAC members) selects per member
+    coefs = jnp.array([0.0, 20.0])
+    values = jax.vmap(
+        lambda c: adjacency_penalty(EMBED_PARAMS, Embedding().apply, s, g, coef=c)
+    )(coefs)
+    assert float(values[0]) == 0.0
+    np.testing.assert_allclose(
+        values[1], adjacency_penalty(EMBED_PARAMS, Embedding().apply, s, g), rtol=1e-6
+    )
