@@ -233,9 +233,9 @@ def adjacency_penalty(
 
     Exactly 0, with an exactly 0 gradient, where ``coef == 0`` (HIRO), whatever the
     embedding is: HIRO trains an embedding it never uses, and an inf or NaN there must not
-    reach its manager actor (as :func:`s3jax.coarse_dynamics.potential` for beta = 0). The value is selected out, and the
-    subgoal enters the embedding behind a select as well, since a zero cotangent times a
-    NaN Jacobian is NaN.
+    reach its manager actor (as :func:`s3jax.coarse_dynamics.potential` for beta = 0).
+    The value is selected out, and the subgoal enters the embedding behind a select as
+    well, since a zero cotangent times a NaN Jacobian is NaN.
     """
     on = jnp.asarray(coef) > 0
     subgoal_in = jnp.where(on, subgoal_xy, jax.lax.stop_gradient(subgoal_xy))
