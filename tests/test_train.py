@@ -165,6 +165,38 @@ def test_three_algorithms_differ_only_by_coefficients(population):
     assert "train/flipped_final" not in history[-1]  # a point mass has no back to land on
 
 
+def test_hiros_unused_mdn_and_embedding_cannot_reach_it(population):
+    """HIRO fits an MDN and an adjacency embedding it never uses (beta = 0, coef = 0): a
+    HIRO member whose two are NaN trains its manager and worker bit for bit as one whose
+    two are healthy, in the same compiled program; an HRAC member, which uses its
+    embedding, is poisoned by it (so the test would see a leak)."""
+    trainer, hypers, state, _, _ = population
+    pick = jnp.array([0, 0, 1])  # HIRO, HIRO poisoned, HRAC poisoned; one seed, one key
+    ts = jax.tree.map(lambda x: x[pick], state)
+    hyper = jax.tree.map(lambda x: x[pick], hypers)
+
+    def poison(tree):
+        return jax.tree.map(lambda p: p.at[1:].set(jnp.nan), tree)
+
+    agent = ts.agent.replace(
+        mdn=ts.agent.mdn.replace(params=poison(ts.agent.mdn.params)),
+        adjacency=ts.agent.adjacency.replace(params=poison(ts.agent.adjacency.params)),
+    )
+    before = jax.tree.map(np.asarray, agent)
+    out, metrics = trainer.epoch_population(ts.replace(agent=agent), hyper, 3)
+    assert trainer.epoch_population._cache_size() == 1  # the fixture's program, no retrace
+    for part in ("manager", "worker"):
+        trained = [np.asarray(x) for x in jax.tree.leaves(getattr(out.agent, part))]
+        for leaf in trained:
+            np.testing.assert_array_equal(leaf[1], leaf[0])
+        first = (jax.tree.map(lambda x: x[0], getattr(m, part)) for m in (before, out.agent))
+        assert _changed(*first)  # and the epoch did train them
+    assert np.isnan(np.asarray(metrics["s3/dispersion"])[1])  # the MDN was NaN indeed
+    hrac_actor = [np.asarray(x)[2] for x in jax.tree.leaves(out.agent.manager.actor_params)]
+    assert not all(np.isfinite(x).all() for x in hrac_actor)
+    assert np.asarray(metrics["health/params_finite"]).tolist() == [1, 0, 0]
+
+
 def test_a_member_trains_alike_alone_or_in_a_population(population):
     """No member's training reads another's: S3 seed 0 trained alone for the fixture's
     three epochs matches the population's S3 member to float rounding (XLA's batched
