@@ -31,7 +31,7 @@ from s3jax.checkpoint import (
 )
 from s3jax.config import Hyper, TrainConfig, stack_hypers
 from s3jax.logger import RunLogger, replace_text
-from s3jax.sharding import shard_population
+from s3jax.sharding import abstract_population, shard_population
 from s3jax.train import make_train
 
 
@@ -170,10 +170,17 @@ def run_population(
     hyper = stack_hypers(hypers)
     keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
     hyper, keys = shard_population((hyper, keys))
-    # Shard the state explicitly: leaves that do not depend on the keys (the zeroed
-    # replay buffers) would otherwise come out of jit replicated on every device.
-    state = shard_population(trainer.init_population(keys, hyper))
+    # The state's shapes, placed as the state will be: a resume with buffers restores
+    # into this alone, so the initial state (buffers, GBs) is never held beside the
+    # restored one.
+    abstract = abstract_population(jax.eval_shape(trainer.init_population, keys, hyper))
 
+    def initial_state():
+        # Shard the state explicitly: leaves that do not depend on the keys (the zeroed
+        # replay buffers) would otherwise come out of jit replicated on every device.
+        return shard_population(trainer.init_population(keys, hyper))
+
+    state = None
     start_epoch = 0
     ckpt = None
     restored_buffers = False
@@ -181,7 +188,7 @@ def run_population(
         run_dir = Path(run_dir)
         ckpt = RunCheckpointer(run_dir, keep=keep_checkpoints, save_buffers=save_buffers)
         clock.save_prior_s = save_time_prior(
-            ckpt.payload_bytes(state) + ckpt.payload_bytes(state, best=True),
+            ckpt.payload_bytes(abstract) + ckpt.payload_bytes(abstract, best=True),
             _previous_save_s(run_dir))
         if resume:
             last = ckpt.latest_epoch()
@@ -190,7 +197,10 @@ def run_population(
                 raise FileNotFoundError(f"nothing to resume under {run_dir}/checkpoints")
             start_epoch = last + 1
             restored_buffers = save_buffers and ckpt.holds_buffers(last)
-            _, state = ckpt.restore(state, last, buffers=restored_buffers)
+            # Without saved buffers the restore keeps the initial state's (refilled).
+            template = abstract if restored_buffers else initial_state()
+            _, state = ckpt.restore(template, last, buffers=restored_buffers)
+            del template
             if save_buffers and not restored_buffers and start_epoch < trainer.num_epochs and not quiet:
                 print(f"note: epoch {last}'s checkpoint holds no replay buffers (the finished "
                       "run's final save, final_buffers off): the extended run refills them "
@@ -208,6 +218,8 @@ def run_population(
             # save) are trained again: drop their rows so metrics.csv has each once.
             _truncate_metrics(run_dir / "metrics.csv", start_epoch)
         write_run_files(run_dir, record, trainer.env)
+    if state is None:
+        state = initial_state()
     planned = trainer.num_epochs * trainer.steps_per_epoch
     if planned != config.total_env_steps and not quiet:
         print(f"note: total_env_steps {config.total_env_steps:,} is not a whole number of "

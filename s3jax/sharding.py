@@ -19,16 +19,30 @@ def population_mesh(devices=None) -> Mesh:
     return Mesh(np.asarray(devices), ("member",))
 
 
-def shard_population(tree, mesh: Mesh | None = None):
-    """Shard the leading (member) axis of every leaf over the mesh.
-
-    With fewer members than devices, or a member count the device count does not
-    divide, the population is kept on the first device (a clear, correct fallback).
-    """
+def population_sharding(members: int, mesh: Mesh | None = None) -> jax.sharding.Sharding:
+    """Where a population of ``members`` lives: its member axis split over the mesh, or,
+    with fewer members than devices or a count the devices do not divide, the first
+    device whole (a clear, correct fallback)."""
     mesh = mesh or population_mesh()
-    leaves = jax.tree.leaves(tree)
-    members = leaves[0].shape[0] if leaves else 0
     n = mesh.devices.size
     if n == 1 or members % n:
-        return jax.device_put(tree, mesh.devices.flat[0])
-    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec("member")))
+        return jax.sharding.SingleDeviceSharding(mesh.devices.flat[0])
+    return NamedSharding(mesh, PartitionSpec("member"))
+
+
+def _members(tree) -> int:
+    leaves = jax.tree.leaves(tree)
+    return leaves[0].shape[0] if leaves else 0
+
+
+def shard_population(tree, mesh: Mesh | None = None):
+    """Place every leaf of ``tree`` (leading member axis) by :func:`population_sharding`."""
+    return jax.device_put(tree, population_sharding(_members(tree), mesh))
+
+
+def abstract_population(tree, mesh: Mesh | None = None):
+    """``tree``'s shapes and dtypes (e.g. from ``jax.eval_shape``) as
+    ``jax.ShapeDtypeStruct`` leaves placed as :func:`shard_population` would place
+    them: a target to restore a checkpoint into without first allocating the state."""
+    sharding = population_sharding(_members(tree), mesh)
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding), tree)

@@ -171,6 +171,38 @@ def test_resume_is_bit_exact(full, stopped, resumed):
     assert not np.array_equal(stopped.state[k], full.state[k])
 
 
+def test_resume_with_buffers_never_builds_the_initial_state(full, stopped, tmp_path, monkeypatch):
+    """A resume whose checkpoint holds the buffers restores into the state's shapes
+    alone: the initial state (its zeroed buffers are GBs in a Table 1 run) is never
+    built beside the restored one, which doubled a resumed call's peak device memory
+    (8.02 GiB against the first call's 4.64, AntFall's 10 members on an H100,
+    2026-12-25). A fresh run builds it once; a resume without saved buffers, whose
+    restore keeps the initial state's, does too."""
+    import s3jax.run as run_module
+
+    concrete: list[bool] = []
+    make_train = run_module.make_train
+
+    def counting_make_train(config):
+        trainer = make_train(config)
+
+        def init_population(keys, hyper):
+            concrete.append(not isinstance(keys, jax.core.Tracer))
+            return trainer.init_population(keys, hyper)
+
+        return dataclasses.replace(trainer, init_population=init_population)
+
+    monkeypatch.setattr(run_module, "make_train", counting_make_train)
+    run_dir = copy_run(stopped.run_dir, tmp_path / "run")
+    resumed = train(run_dir, resume=True, max_epochs=1)
+    assert concrete and not any(concrete)  # traced for its shapes, never run
+    assert [int(h["env_steps"][0]) for h in resumed.history] == [STEPS * 2]
+    assert RunCheckpointer(run_dir).holds_buffers(1)
+    concrete.clear()
+    train(tmp_path / "fresh", max_epochs=1)
+    assert concrete.count(True) == 1
+
+
 def test_time_budget_stops_evaluates_checkpoints_and_resumes(full, tmp_path, capsys):
     """A budget too small for a second epoch: epoch 0 is evaluated and saved although
     neither falls on its schedule, summary.json says why, and resuming finishes the run.
