@@ -74,6 +74,16 @@ def _run(run_dir: Path, out: Path) -> None:
         "state_leaves": len(leaves),
         "state_leaves_sharded": sum(sharded(x) for x in leaves),
     }
+    # Resumed when complete, the run restores its final checkpoint (buffers included)
+    # into the abstract, sharded state and trains nothing: placed as trained, equal.
+    restored = run_population(CONFIG, HYPERS, SEEDS, LABELS, run_dir=run_dir, quiet=True,
+                              tensorboard=False, resume=True)
+    restored_leaves = jax.tree.leaves(restored.state)
+    facts["restored_sharded"] = (not restored.history
+                                 and all(sharded(x) for x in restored_leaves))
+    facts["restored_equal"] = all(
+        np.array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(restored_leaves, leaves, strict=True))
     # shard_population on its own: divisible -> NamedSharding over "member"; not -> one device.
     two = shard_population(np.zeros((2, 3), np.float32))
     three = shard_population(np.zeros((3, 3), np.float32))

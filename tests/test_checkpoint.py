@@ -711,7 +711,7 @@ def test_two_device_population_matches_one_device(full, two_device_run):
     # Every leaf of the trained state is NamedSharding(mesh, P("member")), one member a device.
     assert two["fact/state_leaves_sharded"] == two["fact/state_leaves"] == len(full.state)
     for fact in ("two_sharded", "three_on_one_device", "extra_epoch_sharded",
-                 "extra_epoch_finite"):
+                 "extra_epoch_finite", "restored_sharded", "restored_equal"):
         assert two[f"fact/{fact}"], fact
     assert two["fact/not_donated"] == 0  # the jitted epoch consumed the sharded state
     # Integers (RNG keys, counters, buffer indices) match exactly: each member got its own
