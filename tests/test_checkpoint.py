@@ -176,8 +176,9 @@ def test_resume_with_buffers_never_builds_the_initial_state(full, stopped, tmp_p
     alone: the initial state (its zeroed buffers are GBs in a Table 1 run) is never
     built beside the restored one, which doubled a resumed call's peak device memory
     (8.02 GiB against the first call's 4.64, AntFall's 10 members on an H100,
-    2026-12-25). A fresh run builds it once; a resume without saved buffers, whose
-    restore keeps the initial state's, does too."""
+    2026-12-25). A fresh run builds it once. (A resume without saved buffers builds it
+    too, for its restore keeps the initial state's buffers:
+    ``test_a_run_resumed_without_its_buffers_warms_up_again``.)"""
     import s3jax.run as run_module
 
     concrete: list[bool] = []
