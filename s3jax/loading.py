@@ -19,6 +19,7 @@ from s3jax.checkpoint import (
     recorded_env_overrides,
 )
 from s3jax.config import Hyper, TrainConfig, stack_hypers
+from s3jax.sharding import abstract_population, population_mesh
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,11 +75,8 @@ def load(path: str | Path, member: int | str = 0, epoch: int | None = None,
     keys = jnp.stack([jax.random.PRNGKey(0)] * len(labels))
     # Restore onto this process's first device, whatever mesh the run was saved from
     # (a checkpoint written by a multi-device run then loads on one device).
-    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-    template = jax.tree.map(
-        lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=device),
-        jax.eval_shape(trainer.init_population, keys, hyper),
-    )
+    template = abstract_population(jax.eval_shape(trainer.init_population, keys, hyper),
+                                   population_mesh(jax.devices()[:1]))
     ckpt = RunCheckpointer(path)
     # the replay buffers (GBs for a 15-member run) are not needed to act: not read
     epoch, state = ckpt.restore(template, epoch=epoch, best=best, buffers=False)
