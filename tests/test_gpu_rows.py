@@ -203,6 +203,27 @@ def run_probe(tmp_path: Path, fake_python: str, script: str = "gpu_physics_probe
     return blocks
 
 
+def test_device_setup_puts_the_repository_on_the_path_without_wheels(tmp_path):
+    """Under ``WHEELS=none`` (a later call on a warm machine, the wheels installed by the
+    first) the device's python must still import s3jax from the repository, which the
+    device image does not install, and the packages from SITE where an earlier call put
+    them; a caller's own PYTHONPATH stays behind both."""
+    site = tmp_path / "site"
+
+    def pythonpath(**env) -> list[str]:
+        env = {k: v for k, v in {**os.environ, "WHEELS": "none", "PY": "false",
+                                 "SITE": str(site), **env}.items() if v is not None}
+        proc = subprocess.run(["bash", "-c", 'source experiments/device_setup.sh && echo "$PYTHONPATH"'],
+                              cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout.strip().split(":")
+
+    assert pythonpath(PYTHONPATH=None) == [str(REPO)]  # no wheels installed on this machine yet
+    site.mkdir()
+    assert pythonpath(PYTHONPATH=None) == [str(site), str(REPO)]
+    assert pythonpath(PYTHONPATH="/elsewhere") == [str(site), str(REPO), "/elsewhere"]
+
+
 def test_gpu_physics_probe_runs_each_variant_with_its_settings(tmp_path):
     """``experiments/gpu_physics_probe.sh``, the next device call's measurement: every
     physics variant reaches bench_envs.py with its overrides (and the command-buffer
