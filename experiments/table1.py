@@ -8,6 +8,7 @@
     python experiments/table1.py runs/antmaze-fast-fixed runs/antmaze-beta5 --curve --common --last 99
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
     python experiments/table1.py runs/antmaze-beta5 runs/antmaze-beta5-s5 --merge --paired --last 99
+    python experiments/table1.py runs/antmaze-horizon2m-c* --horizon
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
@@ -28,6 +29,9 @@ steps every given run evaluated, to compare runs evaluated at different interval
 with ``--merge`` a task's runs give one curve of their pooled members. ``--paired``
 adds each pair of algorithms' seed-by-seed difference (a seed's members start from the
 same networks and keys), at the last evaluation and over the last ``--last``.
+``--horizon`` adds the horizon study (Fig. 4) as rows per manager period c: steps to
+finish, success and distance at the final evaluation, training success at the last
+epoch, mean ± SEM over seeds (the numbers ``figures.py`` plots against c).
 """
 
 from __future__ import annotations
@@ -65,6 +69,9 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--paired", action="store_true",
                         help="also each pair of algorithms' seed-by-seed difference, at "
                              "the last evaluation and over each seed's last --last")
+    parser.add_argument("--horizon", action="store_true",
+                        help="also the horizon study (Fig. 4): each manager period c's steps "
+                             "to finish, success and distance at the final evaluation")
     parser.add_argument("--merge", action="store_true",
                         help="one row per task from runs that split its population by "
                              "algorithm or seed (same config, physics and last evaluated "
@@ -88,6 +95,8 @@ def main(argv: list[str] | None = None) -> str:
             text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common, args.merge)}"
         if args.paired:
             text += f"\nSeed-paired differences:\n\n{tables.paired(args.runs, args.last, args.common, args.merge)}"
+        if args.horizon:
+            text += f"\nHorizon study (Fig. 4):\n\n{tables.horizon(args.runs)}"
     except (ValueError, FileNotFoundError) as e:
         parser.error(str(e))
     print(text, end="")

@@ -21,6 +21,8 @@ stopped, where their last subgoal points, and whether the ant ended on its back
 (``experiments/table1.py --failures``).
 :func:`turns` gives where its ants first turn over, and :func:`postures` what S3's
 dispersion Psi is for an ant upright and on its back (``--turns``, ``--postures``).
+:func:`horizon` gives the horizon study (Fig. 4) as rows per manager period c
+(``--horizon``).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from s3jax.checkpoint import field_diffs, recorded_env_overrides, setting_diffs
 from s3jax.figures import (
     algorithm_of,
     eval_record_epochs,
+    horizon_stats,
     mean_sem,
     read_config,
     read_eval_record,
@@ -75,6 +78,16 @@ def last_evaluation(run_dir: str | Path) -> dict:
             values[metric][algorithm_of(r["label"])].append(r.get(metric, math.nan))
     return {"env": env, "epoch": epoch, "env_steps": int(last[0]["env_steps"]),
             "values": values, "labels": labels}
+
+
+# The horizon study's columns (Fig. 4): the paper's metric, then what moves before any
+# episode finishes.
+HORIZON_METRICS = {
+    "eval steps to finish": "eval/steps_to_finish",
+    "any-step success": "eval/success_any",
+    "distance to the goal at the last step": "eval/final_distance",
+    "training-episode success (last epoch)": "train/success_any",
+}
 
 
 def _cell(mean: float, sem: float) -> str:
@@ -713,3 +726,38 @@ def postures(run_dirs: Iterable[str | Path], by_member: bool = False) -> str:
 def _share(share: float, decimals: int) -> str:
     """A percentage, or "none" where there was nothing to count (no turn, no such period)."""
     return f"{share * 100:.{decimals}f} %" if math.isfinite(share) else "none"
+
+
+def horizon(run_dirs: Iterable[str | Path]) -> str:
+    """Markdown rows of the horizon study (Fig. 4): per task, algorithm and manager period
+    c, each of :data:`HORIZON_METRICS` as mean ± SEM over the seeds of each seed's last
+    value (the evaluation metrics at the final evaluation, training success at the last
+    epoch: :func:`s3jax.figures.horizon_stats`, the numbers Fig. 4 plots), with the env
+    steps of the final evaluation. An episode that never reaches the goal counts the
+    episode length as its steps to finish."""
+    run_dirs = [Path(d) for d in run_dirs]
+    stats = {col: horizon_stats(run_dirs, metric=m) for col, m in HORIZON_METRICS.items()}
+    steps: dict[tuple[str, str, int], set[int]] = defaultdict(set)  # final evaluations' steps
+    for d in run_dirs:
+        e = last_evaluation(d)
+        c = int(read_config(d)["config"]["manager_period"])
+        for algo in e["labels"]:
+            steps[(e["env"], algo, c)].add(e["env_steps"])
+
+    def at_c(col: str, env: str, algo: str, c: int) -> tuple[float, float, int]:
+        s = stats[col].get((env, algo))
+        cs = [] if s is None else s["c"].tolist()
+        return (s["mean"][cs.index(c)], s["sem"][cs.index(c)], s["n"][cs.index(c)]) \
+            if c in cs else (math.nan, math.nan, 0)
+
+    head = ["Task", "algorithm", "c", "seeds", "env steps / member", *HORIZON_METRICS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    order = {a: i for i, a in enumerate(COLUMNS)}
+    for env, algo, c in sorted(steps, key=lambda k: (k[0], order.get(k[1], len(order)), k[1], k[2])):
+        at = sorted(steps[(env, algo, c)])
+        span = _steps(at[0]) if len(at) == 1 else f"{_steps(at[0])}-{_steps(at[-1])}"
+        seeds = at_c("any-step success", env, algo, c)[2]
+        cells = [_cell(*at_c(col, env, algo, c)[:2]) for col in HORIZON_METRICS]
+        lines.append("| " + " | ".join([TASKS.get(env, env), NAMES.get(algo, algo), str(c),
+                                        str(seeds), span, *cells]) + " |")
+    return "\n".join(lines) + "\n"

@@ -202,6 +202,43 @@ def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
     assert dist.axes[0].get_ylabel() == figures.HORIZON_LABELS["eval/final_distance"]
 
 
+def test_horizon_table_is_each_c_final_values_mean_and_sem(run_dir, tmp_path):
+    """``tables.horizon`` (``table1.py --horizon``): a row per algorithm and c, each cell
+    the mean ± SEM over seeds of the final evaluation's value (training success: the last
+    epoch's), recomputed here from the two runs' metrics.csv."""
+    from s3jax import tables
+
+    other = tmp_path / "c10"
+    other.mkdir()
+    record = json.loads((run_dir / "config.json").read_text())
+    record["config"]["manager_period"] = 10
+    (other / "config.json").write_text(json.dumps(record))
+    rows = _csv_rows(run_dir)
+    for r in rows:  # the c = 10 run finishes 7 steps later
+        r["eval/steps_to_finish"] = str(float(r["eval/steps_to_finish"]) + 7.0)
+    with open(other / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+    lines = tables.horizon([other, run_dir]).splitlines()
+    assert _cells(lines[0])[:5] == ["Task", "algorithm", "c", "seeds", "env steps / member"]
+    body = [_cells(ln) for ln in lines[2:]]
+    assert [(r[1], r[2]) for r in body] == [("S3", "5"), ("S3", "10"), ("HRAC", "5"), ("HRAC", "10")]
+    last_steps = max(int(float(r["env_steps"])) for r in _csv_rows(run_dir))
+    for row in body:
+        algo, path = row[1].lower(), {"5": run_dir, "10": other}[row[2]]
+        final = [r for r in _csv_rows(path)
+                 if int(r["epoch"]) == EPOCHS - 1 and r["label"].startswith(algo + "-")]
+        assert row[0] == "PointMaze" and row[3] == str(len(final)) == "2"
+        assert row[4] == tables._steps(last_steps)
+        for cell, metric in zip(row[5:], tables.HORIZON_METRICS.values(), strict=True):
+            v = [float(r[metric]) for r in final]
+            assert cell == f"{statistics.fmean(v):.3f} ± {statistics.stdev(v) / math.sqrt(2):.3f}"
+    s3_c5, s3_c10 = (float(row[5].split(" ± ")[0]) for row in body[:2])
+    assert s3_c10 == pytest.approx(s3_c5 + 7.0, abs=1e-3)  # each c's row is its own run's
+
+
 def test_rollout_replays_evaluate(run_dir):
     """figures' rollout (which also keeps the full s_t for the MDN) = LoadedRun.evaluate."""
     loaded = s3jax.load(run_dir, member=0)
