@@ -746,9 +746,10 @@ def horizon(run_dirs: Iterable[str | Path]) -> str:
 
     def at_c(col: str, env: str, algo: str, c: int) -> tuple[float, float, int]:
         s = stats[col].get((env, algo))
-        cs = [] if s is None else s["c"].tolist()
-        return (s["mean"][cs.index(c)], s["sem"][cs.index(c)], s["n"][cs.index(c)]) \
-            if c in cs else (math.nan, math.nan, 0)
+        if s is None or c not in s["c"]:  # the metric was never logged for this c
+            return math.nan, math.nan, 0
+        k = s["c"].tolist().index(c)
+        return s["mean"][k], s["sem"][k], s["n"][k]
 
     head = ["Task", "algorithm", "c", "seeds", "env steps / member", *HORIZON_METRICS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

@@ -717,6 +717,9 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     with_paired = cli.main([str(run_dir), "--paired", "--last", "2"])
     assert with_paired.startswith(text) and "Seed-paired differences:" in with_paired
     assert "| S3 - HRAC | 0, 1 |" in with_paired
+    from s3jax import tables
+    with_horizon = cli.main([str(run_dir), "--horizon"])
+    assert with_horizon == f"{text}\nHorizon study (Fig. 4):\n\n{tables.horizon([run_dir])}"
     with pytest.raises(SystemExit):
         cli.main([str(run_dir), "--curve", "--last", "0"])
     assert "last must be >= 1" in capsys.readouterr().err
