@@ -154,21 +154,27 @@ def test_learning_curves_mean_and_sem(run_dir):
     assert len(fig.axes[0].get_lines()) == 2
 
 
-def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
-    """A second run directory with c = 10 (same logs, shifted values) adds a point per line."""
-    other = tmp_path / "c10"
-    other.mkdir()
+def _c10_run(run_dir: Path, dst: Path, shift) -> Path:
+    """A copy of ``run_dir`` at manager period c = 10 whose metrics.csv row i has its
+    ``eval/steps_to_finish`` raised by ``shift(i)``."""
+    dst.mkdir()
     record = json.loads((run_dir / "config.json").read_text())
     record["config"]["manager_period"] = 10
-    (other / "config.json").write_text(json.dumps(record))
+    (dst / "config.json").write_text(json.dumps(record))
     rows = _csv_rows(run_dir)
-    metric = "eval/steps_to_finish"
     for i, r in enumerate(rows):
-        r[metric] = str(float(r[metric]) + 3.0 * (i % 3))
-    with open(other / "metrics.csv", "w", newline="") as f:
+        r["eval/steps_to_finish"] = str(float(r["eval/steps_to_finish"]) + shift(i))
+    with open(dst / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    return dst
+
+
+def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
+    """A second run directory with c = 10 (same logs, shifted values) adds a point per line."""
+    other = _c10_run(run_dir, tmp_path / "c10", lambda i: 3.0 * (i % 3))
+    metric = "eval/steps_to_finish"
 
     fig = figures.steps_to_finish_vs_c([run_dir, other])
     (ax,) = fig.axes
@@ -208,18 +214,7 @@ def test_horizon_table_is_each_c_final_values_mean_and_sem(run_dir, tmp_path):
     epoch's), recomputed here from the two runs' metrics.csv."""
     from s3jax import tables
 
-    other = tmp_path / "c10"
-    other.mkdir()
-    record = json.loads((run_dir / "config.json").read_text())
-    record["config"]["manager_period"] = 10
-    (other / "config.json").write_text(json.dumps(record))
-    rows = _csv_rows(run_dir)
-    for r in rows:  # the c = 10 run finishes 7 steps later
-        r["eval/steps_to_finish"] = str(float(r["eval/steps_to_finish"]) + 7.0)
-    with open(other / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    other = _c10_run(run_dir, tmp_path / "c10", lambda i: 7.0)  # finishes 7 steps later
 
     lines = tables.horizon([other, run_dir]).splitlines()
     assert _cells(lines[0])[:5] == ["Task", "algorithm", "c", "seeds", "env steps / member"]
