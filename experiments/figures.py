@@ -4,9 +4,12 @@
 
 (``make figures RUN=runs/<name>``.) Writes, under ``--out``:
 
-* ``fig3_learning_curves.png``: every run's members, one panel per task.
-* ``fig4_steps_to_finish_vs_c.png``: steps to finish against each run's manager period c
-  (``--horizon-metric eval/final_distance`` adds ``fig4_final_distance_vs_c.png``).
+* ``fig3_learning_curves.png``: every run's members, one panel per task (skipped, with
+  a note, for runs of one algorithm at several manager periods c: a horizon study).
+* ``fig4_steps_to_finish_curves.png``: steps to finish against environment steps, a line
+  per manager period c (the paper's Fig. 4), and ``fig4_steps_to_finish_vs_c.png``: the
+  final evaluation's against c (``--horizon-metric eval/final_distance`` adds
+  ``fig4_final_distance_curves.png`` and ``fig4_final_distance_vs_c.png``).
 * ``fig5_landing_states_<run>_<label>.png`` per run: its first S3 member (``--member``
   to choose), at its saved checkpoints (``--epochs`` to choose), or, for a run whose
   checkpoints stayed on another machine, at the evaluations saved in ``<run>/eval``.
@@ -46,7 +49,8 @@ def main(argv: list[str] | None = None) -> list[Path]:
     parser.add_argument("--dpi", type=int, default=130)
     parser.add_argument("--horizon-metric", nargs="*", default=[],
                         help="Fig. 4 also against these logged metrics, e.g. "
-                             "eval/final_distance: fig4_<metric>_vs_c.png")
+                             "eval/final_distance: fig4_<metric>_curves.png and "
+                             "fig4_<metric>_vs_c.png")
     args = parser.parse_args(argv)
     for run in args.runs:
         if not (run / "config.json").exists():
@@ -75,11 +79,17 @@ def main(argv: list[str] | None = None) -> list[Path]:
     for run in sorted(set(args.runs) - set(logged)):
         print(f"skip Fig. 3/4 for {run}: no metrics.csv", file=sys.stderr)
     if logged:
-        save(figures.learning_curves(logged), "fig3_learning_curves.png")
-        save(figures.steps_to_finish_vs_c(logged), "fig4_steps_to_finish_vs_c.png")
-        for metric in args.horizon_metric:
-            save(figures.steps_to_finish_vs_c(logged, metric=metric),
-                 f"fig4_{metric.rsplit('/', 1)[-1]}_vs_c.png")
+        mixed = {g: cs for g, cs in figures.manager_periods(logged).items() if len(cs) > 1}
+        if mixed:
+            print("skip Fig. 3: " + ", ".join(f"{algo} on {env} ran at c = {cs}" for
+                                                (env, algo), cs in sorted(mixed.items()))
+                  + "; fig4_*_curves.png draws a line per c", file=sys.stderr)
+        else:
+            save(figures.learning_curves(logged), "fig3_learning_curves.png")
+        for metric in ["eval/steps_to_finish", *args.horizon_metric]:
+            name = metric.rsplit("/", 1)[-1]
+            save(figures.horizon_curves(logged, metric=metric), f"fig4_{name}_curves.png")
+            save(figures.steps_to_finish_vs_c(logged, metric=metric), f"fig4_{name}_vs_c.png")
     by_env = defaultdict(list)
     for run in args.runs:
         by_env[figures.read_config(run)["config"]["env"]].append(run)

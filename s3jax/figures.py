@@ -8,8 +8,10 @@ read them back without parsing artists.
 
 * :func:`learning_curves` (Fig. 3): an evaluation metric against environment steps, the
   mean over seeds with a +-1 SEM band, one line per algorithm, one panel per task.
-* :func:`steps_to_finish_vs_c` (Fig. 4): average evaluation steps to finish against the
-  manager period c (each run's ``config.json``), mean +- SEM over seeds.
+* :func:`horizon_curves` (Fig. 4 as the paper draws it): evaluation steps to finish
+  against environment steps, one line per manager period c (each run's ``config.json``),
+  mean +- SEM over that c's seeds; :func:`steps_to_finish_vs_c` reads the same runs'
+  final evaluation against c.
 * :func:`landing_states` (Fig. 5): worker landing displacements s_{t+c} - s_t and the
   subgoals g_t of deterministic evaluation rollouts at several checkpoints, with the MDN's
   predicted mixture mean and 2-sigma covariance ellipse; AntPush's hazard shaded.
@@ -35,6 +37,7 @@ from pathlib import Path
 
 import jax
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse, Polygon, Rectangle
 
@@ -237,19 +240,23 @@ def _members(run_dirs: Iterable[str | Path]):
 
 
 # ---------------------------------------------------------------------------- Fig. 3
-def curve_stats(run_dirs: Iterable[str | Path], metric: str = "eval/success_any") -> dict:
-    """``{(env, algo): {"x", "mean", "sem", "n", "members"}}`` for :func:`learning_curves`.
+def curve_stats(run_dirs: Iterable[str | Path], metric: str = "eval/success_any",
+                by_c: bool = False) -> dict:
+    """``{(env, algo): {"x", "mean", "sem", "n", "members"}}`` for :func:`learning_curves`;
+    with ``by_c``, keyed ``(env, algo, c)`` by each run's manager period, for
+    :func:`horizon_curves`.
 
     x is the union of the ``env_steps`` at which any seed logged ``metric``; at each x the
     mean and SEM are over the seeds that logged it there (rows with an empty cell, e.g.
     epochs without evaluation, are skipped).
     """
-    series = defaultdict(dict)  # (env, algo) -> member -> {x: value}
-    for env, algo, key, rows, _ in _members(run_dirs):
+    series = defaultdict(dict)  # group -> member -> {x: value}
+    for env, algo, key, rows, record in _members(run_dirs):
         if metric not in rows[0]:
             raise KeyError(f"{metric!r} not in metrics.csv of {key[0]}")
         points = {r["env_steps"]: r[metric] for r in rows if np.isfinite(r[metric])}
-        series[(env, algo)][key] = points
+        c = int(record["config"]["manager_period"])
+        series[(env, algo, c) if by_c else (env, algo)][key] = points
     stats = {}
     for group, members in series.items():
         xs = sorted({x for pts in members.values() for x in pts})
@@ -264,9 +271,28 @@ def curve_stats(run_dirs: Iterable[str | Path], metric: str = "eval/success_any"
     return stats
 
 
+def manager_periods(run_dirs: Iterable[str | Path]) -> dict[tuple[str, str], list[int]]:
+    """``{(env, algo): [c, ...]}``: the manager periods each algorithm's members ran at."""
+    periods = defaultdict(set)
+    for env, algo, _, _, record in _members(run_dirs):
+        periods[(env, algo)].add(int(record["config"]["manager_period"]))
+    return {group: sorted(cs) for group, cs in periods.items()}
+
+
 def learning_curves(run_dirs: Iterable[str | Path], metric: str = "eval/success_any") -> Figure:
-    """Fig. 3: ``metric`` vs environment steps, mean +- SEM over seeds, a line per algorithm."""
+    """Fig. 3: ``metric`` vs environment steps, mean +- SEM over seeds, a line per algorithm.
+
+    Seeds are pooled only at one manager period: runs of a horizon study (several c for
+    one algorithm) are refused, as their mean would mix the c's; :func:`horizon_curves`
+    draws them a line per c.
+    """
     run_dirs = list(run_dirs)
+    mixed = {g: cs for g, cs in manager_periods(run_dirs).items() if len(cs) > 1}
+    if mixed:
+        raise ValueError(
+            "Fig. 3 pools an algorithm's seeds, but these ran at several manager periods: "
+            + "; ".join(f"{algo} on {env}: c = {cs}" for (env, algo), cs in sorted(mixed.items()))
+            + " (horizon_curves draws a line per c)")
     stats = curve_stats(run_dirs, metric)
     envs = sorted({env for env, _ in stats})
     fig = Figure(figsize=(4.8 * len(envs), 3.6), layout="constrained")
@@ -293,6 +319,53 @@ def learning_curves(run_dirs: Iterable[str | Path], metric: str = "eval/success_
 
 
 # ---------------------------------------------------------------------------- Fig. 4
+HORIZON_LABELS = {
+    "eval/steps_to_finish": "eval steps to finish (episode length if never)",
+    "eval/final_distance": "eval distance to the goal at the last step",
+    "train/success_any": "training-episode success (random goals)",
+}
+_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def horizon_curves(run_dirs: Iterable[str | Path],
+                   metric: str = "eval/steps_to_finish") -> Figure:
+    """Fig. 4 as the paper draws it: ``metric`` vs environment steps, a line per manager
+    period c (colour) and algorithm (line style), mean +- SEM over that c's seeds.
+
+    ``fig.s3jax_data`` is :func:`curve_stats` with ``by_c``: ``{(env, algo, c): ...}``.
+    """
+    stats = curve_stats(list(run_dirs), metric, by_c=True)
+    envs = sorted({env for env, _, _ in stats})
+    fig = Figure(figsize=(4.8 * len(envs), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(envs), squeeze=False)[0]
+    for ax, env in zip(axes, envs, strict=True):
+        groups = sorted((g for g in stats if g[0] == env),
+                        key=lambda g: (_algo_sort_key(g[1]), g[2]))
+        cs = sorted({c for _, _, c in groups})
+        algos = sorted({a for _, a, _ in groups}, key=_algo_sort_key)
+        ramp = colormaps["viridis"]
+        for group in groups:
+            _, algo, c = group
+            s = stats[group]
+            colour = ramp(cs.index(c) / max(len(cs) - 1, 1) * 0.9)
+            ax.plot(s["x"], s["mean"], _LINESTYLES[algos.index(algo) % len(_LINESTYLES)],
+                    marker="o", ms=3, color=colour, gid=f"horizon_curve:{algo}:c{c}",
+                    label=f"{algo}, c = {c} (n={len(s['members'])})")
+            ax.fill_between(s["x"], s["mean"] - s["sem"], s["mean"] + s["sem"], color=colour,
+                            alpha=0.2, lw=0, gid=f"horizon_sem:{algo}:c{c}")
+        ax.set_title(env)
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(HORIZON_LABELS.get(metric, metric))
+        if metric.startswith("eval/success"):
+            ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Horizon curves: mean +- SEM over seeds ({metric})",
+                 fontsize=10)
+    fig.s3jax_data = stats
+    return fig
+
+
 def horizon_stats(run_dirs: Iterable[str | Path], metric: str = "eval/steps_to_finish",
                   last: int = 1) -> dict:
     """``{(env, algo): {"c", "mean", "sem", "n", "values"}}`` for :func:`steps_to_finish_vs_c`.
@@ -319,13 +392,6 @@ def horizon_stats(run_dirs: Iterable[str | Path], metric: str = "eval/steps_to_f
             "values": {c: by_c[c] for c in cs},
         }
     return stats
-
-
-HORIZON_LABELS = {
-    "eval/steps_to_finish": "eval steps to finish (episode length if never)",
-    "eval/final_distance": "eval distance to the goal at the last step",
-    "train/success_any": "training-episode success (random goals)",
-}
 
 
 def steps_to_finish_vs_c(run_dirs: Iterable[str | Path], last: int = 1,

@@ -208,6 +208,42 @@ def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
     assert dist.axes[0].get_ylabel() == figures.HORIZON_LABELS["eval/final_distance"]
 
 
+def test_horizon_curves_are_a_line_per_manager_period(run_dir, tmp_path):
+    """Fig. 4 as the paper draws it: a line per (algorithm, c), each the mean ± SEM over
+    that c's seeds at every evaluation, recomputed here from each run's metrics.csv; and
+    Fig. 3, which pools an algorithm's seeds, refuses runs at several c."""
+    other = _c10_run(run_dir, tmp_path / "c10", lambda i: 3.0 * (i % 3))
+    metric = "eval/steps_to_finish"
+
+    fig = figures.horizon_curves([run_dir, other], metric=metric)
+    (ax,) = fig.axes
+    lines = {ln.get_gid(): ln for ln in ax.get_lines()}
+    assert sorted(lines) == sorted(f"horizon_curve:{a}:c{c}" for a in ("s3", "hrac")
+                                   for c in (5, 10))
+    bands = {c.get_gid(): c for c in ax.collections if isinstance(c, PolyCollection)}
+    for c, path in ((5, run_dir), (10, other)):
+        for algo, by_x in _hand_stats(_csv_rows(path), metric).items():
+            xs = sorted(by_x)
+            assert len(xs) == EPOCHS
+            line = lines[f"horizon_curve:{algo}:c{c}"]
+            np.testing.assert_allclose(line.get_xdata(), xs)
+            np.testing.assert_allclose(line.get_ydata(), [by_x[x][0] for x in xs], atol=1e-9)
+            stats = fig.s3jax_data[("pointmaze", algo, c)]
+            np.testing.assert_allclose(stats["sem"], [by_x[x][1] for x in xs], atol=1e-9)
+            assert list(stats["n"]) == [2] * EPOCHS
+            verts = bands[f"horizon_sem:{algo}:c{c}"].get_paths()[0].vertices
+            x, (m, s) = xs[-1], by_x[xs[-1]]
+            for y in (m - s, m + s):
+                assert np.any(np.all(np.isclose(verts, [x, y], atol=1e-9), axis=1)), (x, y)
+    # each c's line is its own run's: the copy's last row of each seed finishes later
+    assert not np.allclose(lines["horizon_curve:s3:c5"].get_ydata(),
+                           lines["horizon_curve:s3:c10"].get_ydata())
+    assert figures.manager_periods([run_dir, other]) == {("pointmaze", "s3"): [5, 10],
+                                                         ("pointmaze", "hrac"): [5, 10]}
+    with pytest.raises(ValueError, match=r"s3 on pointmaze: c = \[5, 10\]"):
+        figures.learning_curves([run_dir, other])
+
+
 def test_horizon_table_is_each_c_final_values_mean_and_sem(run_dir, tmp_path):
     """``tables.horizon`` (``table1.py --horizon``): a row per algorithm and c, each cell
     the mean ± SEM over seeds of the final evaluation's value (training success: the last
@@ -362,7 +398,8 @@ def test_cli_writes_pngs(background):
     rc = cli.wait(timeout=300)
     log.seek(0)
     assert rc == 0, log.read()[-3000:]
-    expected = ["fig3_learning_curves.png", "fig4_steps_to_finish_vs_c.png",
+    expected = ["fig3_learning_curves.png", "fig4_steps_to_finish_curves.png",
+                "fig4_steps_to_finish_vs_c.png",
                 "fig5_landing_states_run_s3-s0.png", "fig6_subgoal_trajectories_pointmaze.png"]
     assert sorted(p.name for p in out.iterdir()) == sorted(expected)
     for name in expected:

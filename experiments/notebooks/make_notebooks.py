@@ -36,11 +36,13 @@ NOTEBOOKS = {
         ],
     ),
     "fig4_horizon.ipynb": (
-        "# Fig. 4: steps to finish vs manager period c\n\n"
+        "# Fig. 4: steps to finish under each manager period c\n\n"
         "Average evaluation steps to reach the goal (the episode length for episodes that "
-        "never do) at each run's final evaluation, against the run's `manager_period`. "
+        "never do): against environment steps, a line per run's `manager_period` (the "
+        "paper's figure), then each run's final evaluation against c. "
         "Pass one run per c (e.g. AntMaze with c in {5, 10, 20, 50, 100}).",
         [
+            "fig = figures.horizon_curves(runs)\nfig",
             "fig = figures.steps_to_finish_vs_c(runs)\nfig",
             "{k: dict(zip(v['c'].tolist(), v['values'].values()))\n"
             " for k, v in figures.horizon_stats(runs).items()}",
