@@ -79,11 +79,9 @@ def main(argv: list[str] | None = None) -> list[Path]:
     for run in sorted(set(args.runs) - set(logged)):
         print(f"skip Fig. 3/4 for {run}: no metrics.csv", file=sys.stderr)
     if logged:
-        mixed = {g: cs for g, cs in figures.manager_periods(logged).items() if len(cs) > 1}
-        if mixed:
-            print("skip Fig. 3: " + ", ".join(f"{algo} on {env} ran at c = {cs}" for
-                                                (env, algo), cs in sorted(mixed.items()))
-                  + "; fig4_*_curves.png draws a line per c", file=sys.stderr)
+        if mixed := figures.several_periods(logged):
+            print(f"skip Fig. 3, which pools an algorithm's seeds: {mixed}; "
+                  "fig4_*_curves.png draws a line per c", file=sys.stderr)
         else:
             save(figures.learning_curves(logged), "fig3_learning_curves.png")
         for metric in ["eval/steps_to_finish", *args.horizon_metric]:

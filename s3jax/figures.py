@@ -279,6 +279,15 @@ def manager_periods(run_dirs: Iterable[str | Path]) -> dict[tuple[str, str], lis
     return {group: sorted(cs) for group, cs in periods.items()}
 
 
+def several_periods(run_dirs: Iterable[str | Path]) -> str | None:
+    """Which algorithms ran at more than one manager period (a horizon study), in words;
+    None where each ran at one, so that Fig. 3 may pool its seeds."""
+    mixed = {g: cs for g, cs in manager_periods(run_dirs).items() if len(cs) > 1}
+    if not mixed:
+        return None
+    return "; ".join(f"{algo} on {env}: c = {cs}" for (env, algo), cs in sorted(mixed.items()))
+
+
 def learning_curves(run_dirs: Iterable[str | Path], metric: str = "eval/success_any") -> Figure:
     """Fig. 3: ``metric`` vs environment steps, mean +- SEM over seeds, a line per algorithm.
 
@@ -287,12 +296,9 @@ def learning_curves(run_dirs: Iterable[str | Path], metric: str = "eval/success_
     draws them a line per c.
     """
     run_dirs = list(run_dirs)
-    mixed = {g: cs for g, cs in manager_periods(run_dirs).items() if len(cs) > 1}
-    if mixed:
-        raise ValueError(
-            "Fig. 3 pools an algorithm's seeds, but these ran at several manager periods: "
-            + "; ".join(f"{algo} on {env}: c = {cs}" for (env, algo), cs in sorted(mixed.items()))
-            + " (horizon_curves draws a line per c)")
+    if mixed := several_periods(run_dirs):
+        raise ValueError("Fig. 3 pools an algorithm's seeds, but these ran at several "
+                         f"manager periods: {mixed} (horizon_curves draws a line per c)")
     stats = curve_stats(run_dirs, metric)
     envs = sorted({env for env, _ in stats})
     fig = Figure(figsize=(4.8 * len(envs), 3.6), layout="constrained")
@@ -343,11 +349,10 @@ def horizon_curves(run_dirs: Iterable[str | Path],
                         key=lambda g: (_algo_sort_key(g[1]), g[2]))
         cs = sorted({c for _, _, c in groups})
         algos = sorted({a for _, a, _ in groups}, key=_algo_sort_key)
-        ramp = colormaps["viridis"]
         for group in groups:
             _, algo, c = group
             s = stats[group]
-            colour = ramp(cs.index(c) / max(len(cs) - 1, 1) * 0.9)
+            colour = colormaps["viridis"](cs.index(c) / max(len(cs) - 1, 1) * 0.9)
             ax.plot(s["x"], s["mean"], _LINESTYLES[algos.index(algo) % len(_LINESTYLES)],
                     marker="o", ms=3, color=colour, gid=f"horizon_curve:{algo}:c{c}",
                     label=f"{algo}, c = {c} (n={len(s['members'])})")
@@ -360,8 +365,7 @@ def horizon_curves(run_dirs: Iterable[str | Path],
             ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"Horizon curves: mean +- SEM over seeds ({metric})",
-                 fontsize=10)
+    fig.suptitle(f"Horizon curves: mean +- SEM over seeds ({metric})", fontsize=10)
     fig.s3jax_data = stats
     return fig
 

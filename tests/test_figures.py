@@ -208,7 +208,7 @@ def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
     assert dist.axes[0].get_ylabel() == figures.HORIZON_LABELS["eval/final_distance"]
 
 
-def test_horizon_curves_are_a_line_per_manager_period(run_dir, tmp_path):
+def test_horizon_curves_are_a_line_per_manager_period(run_dir, tmp_path, capsys):
     """Fig. 4 as the paper draws it: a line per (algorithm, c), each the mean ± SEM over
     that c's seeds at every evaluation, recomputed here from each run's metrics.csv; and
     Fig. 3, which pools an algorithm's seeds, refuses runs at several c."""
@@ -240,8 +240,25 @@ def test_horizon_curves_are_a_line_per_manager_period(run_dir, tmp_path):
                            lines["horizon_curve:s3:c10"].get_ydata())
     assert figures.manager_periods([run_dir, other]) == {("pointmaze", "s3"): [5, 10],
                                                          ("pointmaze", "hrac"): [5, 10]}
+    assert figures.several_periods([run_dir]) is None
     with pytest.raises(ValueError, match=r"s3 on pointmaze: c = \[5, 10\]"):
         figures.learning_curves([run_dir, other])
+
+    # the CLI on such runs (the copy has no checkpoints, so Fig. 4 alone): Fig. 3 skipped
+    sys.path.insert(0, str(ROOT / "experiments"))
+    try:
+        import figures as cli
+    finally:
+        sys.path.pop(0)
+    c20 = _c10_run(run_dir, tmp_path / "c20", lambda i: 0.0)
+    record = json.loads((c20 / "config.json").read_text())
+    record["config"]["manager_period"] = 20
+    (c20 / "config.json").write_text(json.dumps(record))
+    written = cli.main([str(other), str(c20), "--out", str(tmp_path / "figs"), "--dpi", "40"])
+    assert sorted(p.name for p in written) == ["fig4_steps_to_finish_curves.png",
+                                               "fig4_steps_to_finish_vs_c.png"]
+    assert "skip Fig. 3, which pools an algorithm's seeds: hrac on pointmaze: c = [10, 20]" \
+        in capsys.readouterr().err
 
 
 def test_horizon_table_is_each_c_final_values_mean_and_sem(run_dir, tmp_path):
