@@ -288,6 +288,17 @@ def several_periods(run_dirs: Iterable[str | Path]) -> str | None:
     return "; ".join(f"{algo} on {env}: c = {cs}" for (env, algo), cs in sorted(mixed.items()))
 
 
+def _curve_axes(ax, env: str, metric: str, ylabel: str) -> None:
+    """Title, labels, grid and legend of a panel of ``metric`` against environment steps."""
+    ax.set_title(env)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel(ylabel)
+    if metric.startswith("eval/success"):
+        ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+
+
 def learning_curves(run_dirs: Iterable[str | Path], metric: str = "eval/success_any") -> Figure:
     """Fig. 3: ``metric`` vs environment steps, mean +- SEM over seeds, a line per algorithm.
 
@@ -312,13 +323,7 @@ def learning_curves(run_dirs: Iterable[str | Path], metric: str = "eval/success_
                     label=f"{algo} (n={len(s['members'])})")
             ax.fill_between(s["x"], s["mean"] - s["sem"], s["mean"] + s["sem"], color=colour,
                             alpha=0.25, lw=0, gid=f"sem:{algo}")
-        ax.set_title(env)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel(metric)
-        if metric.startswith("eval/success"):
-            ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _curve_axes(ax, env, metric, ylabel=metric)
     fig.suptitle(f"Learning curves: mean +- SEM over seeds ({metric})", fontsize=10)
     fig.s3jax_data = stats
     return fig
@@ -358,13 +363,7 @@ def horizon_curves(run_dirs: Iterable[str | Path],
                     label=f"{algo}, c = {c} (n={len(s['members'])})")
             ax.fill_between(s["x"], s["mean"] - s["sem"], s["mean"] + s["sem"], color=colour,
                             alpha=0.2, lw=0, gid=f"horizon_sem:{algo}:c{c}")
-        ax.set_title(env)
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel(HORIZON_LABELS.get(metric, metric))
-        if metric.startswith("eval/success"):
-            ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        _curve_axes(ax, env, metric, ylabel=HORIZON_LABELS.get(metric, metric))
     fig.suptitle(f"Horizon curves: mean +- SEM over seeds ({metric})", fontsize=10)
     fig.s3jax_data = stats
     return fig
