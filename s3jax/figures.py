@@ -227,16 +227,16 @@ def mean_sem(values: Sequence[float]) -> tuple[float, float, int]:
 
 
 def _members(run_dirs: Iterable[str | Path]):
-    """Yield (env, algorithm, member key, rows, config record) for every member."""
+    """Yield (env, algorithm, manager period c, member key, rows) for every member."""
     for run_dir in run_dirs:
-        record = read_config(run_dir)
-        env = record["config"]["env"]
+        config = read_config(run_dir)["config"]
+        env, c = config["env"], int(config["manager_period"])
         by_member = defaultdict(list)
         for row in read_metrics(run_dir):
             by_member[row["member"]].append(row)
         for member, rows in sorted(by_member.items()):
             algo = algorithm_of(rows[0]["label"])
-            yield env, algo, (str(run_dir), member), sorted(rows, key=lambda r: r["epoch"]), record
+            yield env, algo, c, (str(run_dir), member), sorted(rows, key=lambda r: r["epoch"])
 
 
 # ---------------------------------------------------------------------------- Fig. 3
@@ -251,11 +251,10 @@ def curve_stats(run_dirs: Iterable[str | Path], metric: str = "eval/success_any"
     epochs without evaluation, are skipped).
     """
     series = defaultdict(dict)  # group -> member -> {x: value}
-    for env, algo, key, rows, record in _members(run_dirs):
+    for env, algo, c, key, rows in _members(run_dirs):
         if metric not in rows[0]:
             raise KeyError(f"{metric!r} not in metrics.csv of {key[0]}")
         points = {r["env_steps"]: r[metric] for r in rows if np.isfinite(r[metric])}
-        c = int(record["config"]["manager_period"])
         series[(env, algo, c) if by_c else (env, algo)][key] = points
     stats = {}
     for group, members in series.items():
@@ -274,8 +273,8 @@ def curve_stats(run_dirs: Iterable[str | Path], metric: str = "eval/success_any"
 def manager_periods(run_dirs: Iterable[str | Path]) -> dict[tuple[str, str], list[int]]:
     """``{(env, algo): [c, ...]}``: the manager periods each algorithm's members ran at."""
     periods = defaultdict(set)
-    for env, algo, _, _, record in _members(run_dirs):
-        periods[(env, algo)].add(int(record["config"]["manager_period"]))
+    for env, algo, c, _, _ in _members(run_dirs):
+        periods[(env, algo)].add(c)
     return {group: sorted(cs) for group, cs in periods.items()}
 
 
@@ -378,8 +377,7 @@ def horizon_stats(run_dirs: Iterable[str | Path], metric: str = "eval/steps_to_f
     ``manager_period``. Mean and SEM are across the members (seeds) with the same c.
     """
     values = defaultdict(lambda: defaultdict(list))  # group -> c -> [member values]
-    for env, algo, _, rows, record in _members(run_dirs):
-        c = int(record["config"]["manager_period"])
+    for env, algo, c, _, rows in _members(run_dirs):
         evals = [r[metric] for r in rows if np.isfinite(r.get(metric, math.nan))]
         if evals:
             values[(env, algo)][c].append(float(np.mean(evals[-last:])))

@@ -154,12 +154,12 @@ def test_learning_curves_mean_and_sem(run_dir):
     assert len(fig.axes[0].get_lines()) == 2
 
 
-def _c10_run(run_dir: Path, dst: Path, shift) -> Path:
-    """A copy of ``run_dir`` at manager period c = 10 whose metrics.csv row i has its
+def _run_at_c(run_dir: Path, dst: Path, shift, c: int = 10) -> Path:
+    """A copy of ``run_dir`` at manager period ``c`` whose metrics.csv row i has its
     ``eval/steps_to_finish`` raised by ``shift(i)``."""
     dst.mkdir()
     record = json.loads((run_dir / "config.json").read_text())
-    record["config"]["manager_period"] = 10
+    record["config"]["manager_period"] = c
     (dst / "config.json").write_text(json.dumps(record))
     rows = _csv_rows(run_dir)
     for i, r in enumerate(rows):
@@ -173,7 +173,7 @@ def _c10_run(run_dir: Path, dst: Path, shift) -> Path:
 
 def test_steps_to_finish_vs_c_groups_runs_by_manager_period(run_dir, tmp_path):
     """A second run directory with c = 10 (same logs, shifted values) adds a point per line."""
-    other = _c10_run(run_dir, tmp_path / "c10", lambda i: 3.0 * (i % 3))
+    other = _run_at_c(run_dir, tmp_path / "c10", lambda i: 3.0 * (i % 3))
     metric = "eval/steps_to_finish"
 
     fig = figures.steps_to_finish_vs_c([run_dir, other])
@@ -212,7 +212,7 @@ def test_horizon_curves_are_a_line_per_manager_period(run_dir, tmp_path, capsys)
     """Fig. 4 as the paper draws it: a line per (algorithm, c), each the mean ± SEM over
     that c's seeds at every evaluation, recomputed here from each run's metrics.csv; and
     Fig. 3, which pools an algorithm's seeds, refuses runs at several c."""
-    other = _c10_run(run_dir, tmp_path / "c10", lambda i: 3.0 * (i % 3))
+    other = _run_at_c(run_dir, tmp_path / "c10", lambda i: 3.0 * (i % 3))
     metric = "eval/steps_to_finish"
 
     fig = figures.horizon_curves([run_dir, other], metric=metric)
@@ -250,10 +250,7 @@ def test_horizon_curves_are_a_line_per_manager_period(run_dir, tmp_path, capsys)
         import figures as cli
     finally:
         sys.path.pop(0)
-    c20 = _c10_run(run_dir, tmp_path / "c20", lambda i: 0.0)
-    record = json.loads((c20 / "config.json").read_text())
-    record["config"]["manager_period"] = 20
-    (c20 / "config.json").write_text(json.dumps(record))
+    c20 = _run_at_c(run_dir, tmp_path / "c20", lambda i: 0.0, c=20)
     written = cli.main([str(other), str(c20), "--out", str(tmp_path / "figs"), "--dpi", "40"])
     assert sorted(p.name for p in written) == ["fig4_steps_to_finish_curves.png",
                                                "fig4_steps_to_finish_vs_c.png"]
@@ -267,7 +264,7 @@ def test_horizon_table_is_each_c_final_values_mean_and_sem(run_dir, tmp_path):
     epoch's), recomputed here from the two runs' metrics.csv."""
     from s3jax import tables
 
-    other = _c10_run(run_dir, tmp_path / "c10", lambda i: 7.0)  # finishes 7 steps later
+    other = _run_at_c(run_dir, tmp_path / "c10", lambda i: 7.0)  # finishes 7 steps later
 
     lines = tables.horizon([other, run_dir]).splitlines()
     assert _cells(lines[0])[:5] == ["Task", "algorithm", "c", "seeds", "env steps / member"]
