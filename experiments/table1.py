@@ -8,7 +8,7 @@
     python experiments/table1.py runs/antmaze-fast-fixed runs/antmaze-beta5 --curve --common --last 99
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
     python experiments/table1.py runs/antmaze-beta5 runs/antmaze-beta5-s5 --merge --paired --last 99
-    python experiments/table1.py runs/antmaze-horizon2m-c* --horizon
+    python experiments/table1.py runs/antmaze-horizon1536k-c* --horizon
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
