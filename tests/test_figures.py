@@ -701,6 +701,10 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
     seed0 = _sub_run(whole, tmp_path / "seed0", "*", seeds=(0,))
     seed1 = _sub_run(whole, tmp_path / "seed1", "*", seeds=(1,))
     assert tables.table1([seed0, seed1], merge=True) == tables.table1([whole])
+    # one draw of every algorithm, the next draw's seeds split by algorithm over two runs
+    s3_1 = _sub_run(whole, tmp_path / "s3_1", "s3", seeds=(1,))
+    hrac_1 = _sub_run(whole, tmp_path / "hrac_1", "hrac", seeds=(1,))
+    assert tables.table1([seed0, s3_1, hrac_1], merge=True) == tables.table1([whole])
     # and one curve of the pooled seeds, the whole run's but for the run column
     pooled = tables.curve([seed0, seed1], merge=True).splitlines()
     assert [ln.split("|")[3:] for ln in pooled] == \
