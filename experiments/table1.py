@@ -9,6 +9,7 @@
     python experiments/table1.py runs/antpush-x-s3 runs/antpush-x-hiro runs/antpush-x-hrac --merge
     python experiments/table1.py runs/antmaze-beta5 runs/antmaze-beta5-s5 --merge --paired --last 99
     python experiments/table1.py runs/antmaze-horizon1536k-c* --horizon
+    python experiments/table1.py runs/antmaze-horizon5m-c5 runs/antmaze-fixed-s5 --curve --metric eval/steps_to_finish
 
 (``make table RUNS="runs/a runs/b"``.) Each run gives two rows (any-step and final-step
 success at its last evaluation, mean ± SEM over seeds) beside the paper's numbers, and a
@@ -29,6 +30,8 @@ steps every given run evaluated, to compare runs evaluated at different interval
 with ``--merge`` a task's runs give one curve of their pooled members. ``--paired``
 adds each pair of algorithms' seed-by-seed difference (a seed's members start from the
 same networks and keys), at the last evaluation and over the last ``--last``.
+``--metric`` makes ``--curve`` and ``--paired`` follow another evaluation metric than
+any-step success: final-step success, steps to finish or the distance to the goal.
 ``--horizon`` adds the horizon study (Fig. 4) as rows per manager period c: steps to
 finish, success and distance at the final evaluation, training success at the last
 epoch, mean ± SEM over seeds (the numbers ``figures.py`` plots against c).
@@ -69,6 +72,9 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--paired", action="store_true",
                         help="also each pair of algorithms' seed-by-seed difference, at "
                              "the last evaluation and over each seed's last --last")
+    parser.add_argument("--metric", default="eval/success_any", choices=tables.CURVE_METRICS,
+                        help="the evaluation metric --curve and --paired follow (default "
+                             "any-step success)")
     parser.add_argument("--horizon", action="store_true",
                         help="also the horizon study (Fig. 4): each manager period c's steps "
                              "to finish, success and distance at the final evaluation")
@@ -79,6 +85,8 @@ def main(argv: list[str] | None = None) -> str:
     args = parser.parse_args(argv)
     if args.by_member and not (args.failures or args.turns or args.postures):
         parser.error("--by-member splits --failures, --turns or --postures: give one of them")
+    if args.metric != "eval/success_any" and not (args.curve or args.paired):
+        parser.error("--metric is the metric of --curve or --paired: give one of them")
     for run in args.runs:
         if not (run / "config.json").exists():
             parser.error(f"{run} is not a run directory (no config.json)")
@@ -92,9 +100,11 @@ def main(argv: list[str] | None = None) -> str:
         if args.postures:
             text += f"\nDispersion by posture:\n\n{tables.postures(args.runs, args.by_member)}"
         if args.curve:
-            text += f"\nEvaluations over training:\n\n{tables.curve(args.runs, args.last, args.common, args.merge)}"
+            curve = tables.curve(args.runs, args.last, args.common, args.merge, args.metric)
+            text += f"\nEvaluations over training ({args.metric}):\n\n{curve}"
         if args.paired:
-            text += f"\nSeed-paired differences:\n\n{tables.paired(args.runs, args.last, args.common, args.merge)}"
+            paired = tables.paired(args.runs, args.last, args.common, args.merge, args.metric)
+            text += f"\nSeed-paired differences ({args.metric}):\n\n{paired}"
         if args.horizon:
             text += f"\nHorizon study (Fig. 4):\n\n{tables.horizon(args.runs)}"
     except (ValueError, FileNotFoundError) as e:

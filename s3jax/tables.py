@@ -58,6 +58,9 @@ TASKS = {"antmaze": "AntMaze", "antpush": "AntPush", "antfall": "AntFall",
 COLUMNS = ("s3", "hiro", "hrac")  # the paper's column order
 NAMES = {"s3": "S3", "hiro": "HIRO", "hrac": "HRAC"}
 PROTOCOLS = {"any-step": "eval/success_any", "final-step": "eval/success_final"}
+# what :func:`curve` and :func:`paired` can follow: the per-evaluation metrics of metrics.csv
+CURVE_METRICS = ("eval/success_any", "eval/success_final", "eval/steps_to_finish",
+                 "eval/final_distance")
 
 
 def last_evaluation(run_dir: str | Path) -> dict:
@@ -228,21 +231,36 @@ def _evaluation_groups(run_dirs: list[Path], common: bool, merge: bool
     return out
 
 
-def _seed_means(rows: list[dict], steps: list[int]) -> dict[str, dict[str, float]]:
-    """{algorithm: {member label: its mean any-step success over ``steps``}}."""
+def _seed_means(rows: list[dict], steps: list[int], metric: str = "eval/success_any"
+                ) -> dict[str, dict[str, float]]:
+    """{algorithm: {member label: its mean of ``metric`` over ``steps``}}."""
     per_seed: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
         if int(r["env_steps"]) in steps:
-            per_seed[algorithm_of(r["label"])][r["label"]].append(r["eval/success_any"])
+            per_seed[algorithm_of(r["label"])][r["label"]].append(r.get(metric, math.nan))
     return {a: {label: float(np.mean(v)) for label, v in members.items()}
             for a, members in per_seed.items()}
 
 
+def _check_curve(last: int, metric: str) -> None:
+    if last < 1:
+        raise ValueError(f"last must be >= 1, got {last}")
+    if metric not in CURVE_METRICS:
+        raise ValueError(f"unknown metric {metric!r}: one of {', '.join(CURVE_METRICS)}")
+
+
+def _require(rows: list[dict], metric: str, name: str) -> None:
+    """Refuse a curve of a metric its run never logged (runs before it was added)."""
+    if not any(math.isfinite(r.get(metric, math.nan)) for r in rows):
+        raise ValueError(f"{name} logged no {metric} at its evaluations")
+
+
 def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
-          merge: bool = False) -> str:
-    """Markdown: each run's any-step success at every evaluation (mean ± SEM over each
-    algorithm's seeds) with the share of evaluation ants ending on their backs where the
-    run records it (``eval/flipped_final``, mean over seeds), then each algorithm's mean
+          merge: bool = False, metric: str = "eval/success_any") -> str:
+    """Markdown: each run's ``metric`` (one of :data:`CURVE_METRICS`; any-step success
+    unless told) at every evaluation (mean ± SEM over each algorithm's seeds) with the
+    share of evaluation ants ending on their backs where the run records it
+    (``eval/flipped_final``, mean over seeds), then each algorithm's mean
     ± SEM over seeds of each seed's mean over the run's last ``last`` evaluations, a
     steadier summary of where a noisy curve ends than its last point.
 
@@ -251,10 +269,10 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
     ``last`` past their number, each seed's mean over the whole curve). ``merge`` makes
     one curve per task of runs that split one population by algorithm or seed (refused
     as :func:`merge_evaluations` refuses), at the env steps all of them evaluated."""
-    if last < 1:
-        raise ValueError(f"last must be >= 1, got {last}")
+    _check_curve(last, metric)
     blocks = []
     for env, name, rows, steps in _evaluation_groups([Path(d) for d in run_dirs], common, merge):
+        _require(rows, metric, name)
         algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
         flips = any(math.isfinite(r.get("eval/flipped_final", math.nan)) for r in rows)
         head = ["Task", "run", "env steps / member", *(NAMES.get(a, a) for a in algos)]
@@ -263,7 +281,7 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for step in steps:
             at = [r for r in rows if int(r["env_steps"]) == step]
-            cells = [_cell(*mean_sem([r["eval/success_any"] for r in at
+            cells = [_cell(*mean_sem([r.get(metric, math.nan) for r in at
                                       if algorithm_of(r["label"]) == a])[:2]) for a in algos]
             if flips:
                 shares = [mean_sem([r.get("eval/flipped_final", math.nan) for r in at
@@ -272,7 +290,7 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
             lines.append("| " + " | ".join([TASKS.get(env, env), name, _steps(step),
                                             *cells]) + " |")
         tail = steps[-last:]
-        seed_means = _seed_means(rows, tail)
+        seed_means = _seed_means(rows, tail, metric)
         means = [_cell(*mean_sem(list(seed_means.get(a, {}).values()))[:2]) for a in algos]
         span = f"{_steps(tail[0])}-{_steps(tail[-1])}"
         lines.append("| " + " | ".join([
@@ -284,23 +302,25 @@ def curve(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
 
 
 def paired(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
-           merge: bool = False) -> str:
+           merge: bool = False, metric: str = "eval/success_any") -> str:
     """Markdown: for each pair of algorithms (a, b) of each curve (grouped as
-    :func:`curve` groups them), the seed-paired difference a - b in any-step success at
+    :func:`curve` groups them), the seed-paired difference a - b in ``metric`` (any-step
+    success unless told) at
     the last evaluation and in each seed's mean over the last ``last`` evaluations: mean
     ± SEM over the seeds both arms ran, and on how many seeds a is above, level with and
     below b. A seed's members of two algorithms start from the same networks and keys
     (their coefficients are all that differ), so a paired difference removes the
     seed's share of the spread, which a difference of the arms' means keeps."""
-    if last < 1:
-        raise ValueError(f"last must be >= 1, got {last}")
+    _check_curve(last, metric)
     head = ["Task", "run", "a - b", "seeds", "at the last evaluation", "seeds a above / level / below",
             "mean of the last evaluations per seed", "seeds a above / level / below"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for env, name, rows, steps in _evaluation_groups([Path(d) for d in run_dirs], common, merge):
+        _require(rows, metric, name)
         algos = _algo_columns(algorithm_of(r["label"]) for r in rows)
         tail = steps[-last:]
-        at_last, over_tail = _seed_means(rows, steps[-1:]), _seed_means(rows, tail)
+        at_last = _seed_means(rows, steps[-1:], metric)
+        over_tail = _seed_means(rows, tail, metric)
         for i, a in enumerate(algos):
             for b in algos[i + 1:]:
                 seeds = sorted((set(map(seed_of, at_last[a])) & set(map(seed_of, at_last[b])))

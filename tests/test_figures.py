@@ -623,6 +623,45 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
         tables.curve([run], last=0)
 
 
+def test_curve_and_paired_follow_another_evaluation_metric(run_dir, tmp_path):
+    """``curve(metric=...)`` / ``paired(metric=...)`` (``table1.py --metric``): steps to
+    finish at every evaluation and over each seed's last evaluations, as any-step success
+    is followed; a metric a run never logged, or one not per evaluation, is refused."""
+    from s3jax import tables
+
+    steps_to_finish = {"s3-s0": (500, 420, 380), "s3-s1": (500, 460, 300),
+                       "hrac-s0": (500, 400, 400), "hrac-s1": (500, 500, 360)}
+    run = _rewrite_success(run_dir, tmp_path / "antmaze-steps", {}, env="antmaze")
+    rows = _csv_rows(run)
+    for r in rows:
+        if r["eval/success_any"]:
+            r["eval/steps_to_finish"] = str(steps_to_finish[r["label"]][int(r["epoch"])])
+    with open(run / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = tables.curve([run], last=2, metric="eval/steps_to_finish").splitlines()
+    assert _cells(lines[4])[3:5] == ["340.000 ± 40.000", "380.000 ± 20.000"]
+    # seeds' last two: S3 400 and 380, HRAC 400 and 430
+    assert _cells(lines[5])[3:5] == ["390.000 ± 10.000", "415.000 ± 15.000"]
+    assert tables.curve([run], last=2) != tables.curve([run], last=2, metric="eval/steps_to_finish")
+    row = _cells(tables.paired([run], last=2, metric="eval/steps_to_finish").splitlines()[2])
+    # S3 - HRAC by seed: last -20, -60; over the last two 0, -50
+    assert row[2:4] == ["S3 - HRAC", "0, 1"]
+    assert row[4].startswith("-40.000 ± 20.000") and row[6].startswith("-25.000 ± 25.000")
+    assert row[5] == "0 / 0 / 2" and row[7] == "0 / 1 / 1"
+    for r in rows:
+        r["eval/steps_to_finish"] = ""
+    with open(run / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    with pytest.raises(ValueError, match="logged no eval/steps_to_finish"):
+        tables.curve([run], metric="eval/steps_to_finish")
+    with pytest.raises(ValueError, match="unknown metric 'train/success_any'"):
+        tables.paired([run], metric="train/success_any")
+
+
 def test_paired_differences_are_taken_seed_by_seed(run_dir, tmp_path):
     """``tables.paired``: S3 - HRAC seed by seed, at the last evaluation and over each
     seed's last evaluations, with how many seeds S3 is above, level with and below; the
@@ -751,6 +790,8 @@ def test_table1_merges_a_row_split_by_algorithm_and_only_that(run_dir, tmp_path)
 
 
 def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, capsys):
+    from s3jax import tables
+
     sys.path.insert(0, str(ROOT / "experiments"))
     try:
         import table1 as cli
@@ -765,9 +806,14 @@ def test_table1_cli_refuses_what_is_not_an_evaluated_run(run_dir, tmp_path, caps
     assert cli.main([str(run_dir), "--curve", "--last", "2", "--common"]) == with_curve  # one run
     assert with_curve.startswith(text) and "mean of the last 2 evaluations" in with_curve
     with_paired = cli.main([str(run_dir), "--paired", "--last", "2"])
-    assert with_paired.startswith(text) and "Seed-paired differences:" in with_paired
+    assert with_paired.startswith(text) and "Seed-paired differences (eval/success_any):" in with_paired
+    by_steps = cli.main([str(run_dir), "--curve", "--last", "2", "--metric", "eval/steps_to_finish"])
+    assert by_steps == (f"{text}\nEvaluations over training (eval/steps_to_finish):\n\n"
+                        f"{tables.curve([run_dir], 2, metric='eval/steps_to_finish')}")
+    with pytest.raises(SystemExit):
+        cli.main([str(run_dir), "--metric", "eval/final_distance"])  # no --curve or --paired
+    assert "--metric is the metric of --curve or --paired" in capsys.readouterr().err
     assert "| S3 - HRAC | 0, 1 |" in with_paired
-    from s3jax import tables
     with_horizon = cli.main([str(run_dir), "--horizon"])
     assert with_horizon == f"{text}\nHorizon study (Fig. 4):\n\n{tables.horizon([run_dir])}"
     with pytest.raises(SystemExit):
