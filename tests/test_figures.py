@@ -110,6 +110,14 @@ def _csv_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    """Write ``rows`` back as the run's metrics.csv, in their own column order."""
+    with open(path / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
 def _hand_stats(rows, metric, x="env_steps"):
     """{algo: {x: (mean, sem)}} with statistics.stdev, independent of figures.mean_sem."""
     groups = defaultdict(lambda: defaultdict(list))
@@ -164,10 +172,7 @@ def _run_at_c(run_dir: Path, dst: Path, shift, c: int = 10) -> Path:
     rows = _csv_rows(run_dir)
     for i, r in enumerate(rows):
         r["eval/steps_to_finish"] = str(float(r["eval/steps_to_finish"]) + shift(i))
-    with open(dst / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(dst, rows)
     return dst
 
 
@@ -491,10 +496,7 @@ def _rewrite_success(src: Path, dst: Path,
     for r in rows:
         if (int(r["epoch"]), r["label"]) in values:
             r["eval/success_any"], r["eval/success_final"] = map(str, values[(int(r["epoch"]), r["label"])])
-    with open(dst / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(dst, rows)
     if env is not None:
         record = json.loads((dst / "config.json").read_text())
         record["config"]["env"] = env
@@ -564,10 +566,7 @@ def test_table1_is_the_last_evaluation_mean_and_sem_beside_the_paper(run_dir, tm
         r["env/physics_failed"] = 0.0
     rows[-1]["env/physics_failed"] = 2 / per_epoch  # the last epoch of the last member
     rows[2]["env/physics_failed"] = 3 / per_epoch
-    with open(undone / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(undone, rows)
     assert tables.undone_steps(undone) == 5
     assert _cells(tables.provenance([undone]).splitlines()[2])[12] == "5"
 
@@ -612,10 +611,7 @@ def test_curve_is_every_evaluation_and_each_seeds_last_evaluations_averaged(run_
     flipped = {"s3-s0": 0.5, "s3-s1": 1.0, "hrac-s0": 0.0, "hrac-s1": 0.2}
     for r in rows:
         r["eval/flipped_final"] = str(flipped[r["label"]]) if r["epoch"] == "2" else ""
-    with open(run / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(run, rows)
     lines = tables.curve([run], last=2).splitlines()
     assert _cells(lines[0])[-1] == "on their backs (S3 / HRAC)"
     assert _cells(lines[4])[-1] == "0.75 / 0.10" and _cells(lines[3])[-1] == "- / -"
@@ -636,10 +632,7 @@ def test_curve_and_paired_follow_another_evaluation_metric(run_dir, tmp_path):
     for r in rows:
         if r["eval/success_any"]:
             r["eval/steps_to_finish"] = str(steps_to_finish[r["label"]][int(r["epoch"])])
-    with open(run / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(run, rows)
     lines = tables.curve([run], last=2, metric="eval/steps_to_finish").splitlines()
     assert _cells(lines[4])[3:5] == ["340.000 ± 40.000", "380.000 ± 20.000"]
     # seeds' last two: S3 400 and 380, HRAC 400 and 430
@@ -652,10 +645,7 @@ def test_curve_and_paired_follow_another_evaluation_metric(run_dir, tmp_path):
     assert row[5] == "0 / 0 / 2" and row[7] == "0 / 1 / 1"
     for r in rows:
         r["eval/steps_to_finish"] = ""
-    with open(run / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(run, rows)
     with pytest.raises(ValueError, match="logged no eval/steps_to_finish"):
         tables.curve([run], metric="eval/steps_to_finish")
     with pytest.raises(ValueError, match="unknown metric 'train/success_any'"):
@@ -711,10 +701,7 @@ def _sub_run(src: Path, dst: Path, algo: str, drop_epoch: int | None = None,
     rows = [r for r in _csv_rows(dst) if int(r["member"]) in keep and int(r["epoch"]) != drop_epoch]
     for r in rows:
         r["member"] = str(keep.index(int(r["member"])))
-    with open(dst / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    _write_rows(dst, rows)
     return dst
 
 
