@@ -231,7 +231,7 @@ def _evaluation_groups(run_dirs: list[Path], common: bool, merge: bool
     return out
 
 
-def _seed_means(rows: list[dict], steps: list[int], metric: str = "eval/success_any"
+def _seed_means(rows: list[dict], steps: list[int], metric: str
                 ) -> dict[str, dict[str, float]]:
     """{algorithm: {member label: its mean of ``metric`` over ``steps``}}."""
     per_seed: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
@@ -305,10 +305,9 @@ def paired(run_dirs: Iterable[str | Path], last: int = 3, common: bool = False,
            merge: bool = False, metric: str = "eval/success_any") -> str:
     """Markdown: for each pair of algorithms (a, b) of each curve (grouped as
     :func:`curve` groups them), the seed-paired difference a - b in ``metric`` (any-step
-    success unless told) at
-    the last evaluation and in each seed's mean over the last ``last`` evaluations: mean
-    ± SEM over the seeds both arms ran, and on how many seeds a is above, level with and
-    below b. A seed's members of two algorithms start from the same networks and keys
+    success unless told) at the last evaluation and in each seed's mean over the last
+    ``last`` evaluations: mean ± SEM over the seeds both arms ran, and on how many seeds
+    a is above, level with and below b. A seed's members of two algorithms start from the same networks and keys
     (their coefficients are all that differ), so a paired difference removes the
     seed's share of the spread, which a difference of the arms' means keeps."""
     _check_curve(last, metric)
